@@ -96,6 +96,37 @@ def test_the_arm_collides_with_table_and_net_but_the_ball_only_through_pairs():
         assert frozenset(("ball", other)) in pairs
 
 
+@pytest.mark.parametrize("name", scene.SCENES)
+def test_fixed_bodies_carry_no_mass_so_the_fluid_model_skips_them(name):
+    """MuJoCo's fluid forces (and their implicit derivatives) run for every body with mass."""
+    model = scene.load_model(name)
+    fixed = {model.body(b).name: float(model.body_mass[b]) for b in range(1, model.nbody)
+             if model.body_weldid[b] == 0}  # fmt: skip
+    assert fixed and all(m == 0.0 for m in fixed.values()), fixed
+    if model.opt.density > 0:  # the ball still flies through air
+        assert model.body_mass[model.body("ball").id] > 0
+
+
+def test_mass_on_the_fixed_bodies_would_change_nothing_but_the_cost():
+    """The massless table and net simulate bit for bit like massive ones (with contacts)."""
+    from mujoco import rollout
+
+    from tabletennis.launcher import initial_ball_states, launch_balls
+
+    light = scene.load_model("scene")
+    heavy = scene.load_model("scene")
+    for name in ("table", "net_assembly"):
+        heavy.body_mass[heavy.body(name).id] = 125.0
+        heavy.body_inertia[heavy.body(name).id] = (10.0, 60.0, 70.0)
+    init = initial_ball_states(light, launch_balls("default", 4, 0))
+    wave = 0.3 * np.sin(np.linspace(0.0, 8.0, 700))[None, :, None]
+    ctrl = scene.home_ctrl(light)[None, None, :] + wave  # the arm moves through the air
+    out = [rollout.rollout(m, mujoco.MjData(m), init, ctrl) for m in (light, heavy)]
+    np.testing.assert_array_equal(out[0][0], out[1][0])
+    np.testing.assert_array_equal(out[0][1], out[1][1])
+    assert np.ptp(out[0][0][:, :, 1 + light.jnt_qposadr[0]]) > 0.1  # the arm did move
+
+
 def test_scene_path_and_errors():
     assert scene.scene_path("scene").name == "scene.xml"
     assert scene.scene_path("scene").is_file()

@@ -7,11 +7,16 @@
   contype 1 and conaffinity 2 so that the arm's collision geoms (contype 2, arm.xml) collide with
   them through MuJoCo's default filter; the ball collides only through the explicit <pair>
   contacts of ball_table_contacts.xml (calibrated solref).
+  The table and the net are fixed, so their geoms carry no mass (density 0): MuJoCo evaluates
+  its fluid model (and, with implicitfast, its derivatives) for every body with mass, fixed or
+  not, and the forces on a fixed body act on no joint. Massless, they cost nothing; the
+  simulation is bit for bit the same (tests/test_scene.py).
 -->
 <mujoco model="table">
   <default>
     <default class="table">
-      <geom type="box" contype="1" conaffinity="2" group="1" friction="0.15 0.005 0.0001"/>
+      <geom type="box" contype="1" conaffinity="2" group="1" friction="0.15 0.005 0.0001"
+            density="0"/>
       <default class="table_visual">
         <geom contype="0" conaffinity="0" group="2" mass="0" density="0"/>
       </default>
