@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 from scipy.optimize import minimize
+from scipy.sparse import csr_array
 
 from tabletennis.constants import HITTING_PLANE_X
 from tabletennis.features import AFFINE_COLUMNS, StimulusFeatures, StimulusLike
@@ -59,6 +60,36 @@ def gating_probabilities(weights: np.ndarray, phi: np.ndarray) -> np.ndarray:
     return np.exp(log_softmax(phi @ weights.T))
 
 
+def chosen_statistics(
+    phi: np.ndarray, actions: np.ndarray, sample_weights: np.ndarray, n_actions: int
+) -> np.ndarray:
+    """C = Σ_n w_n e_{a_n} φ(s_n)ᵀ, shape (K, D): the part of the likelihood that is linear in W.
+
+    Σ_n w_n (W φ(s_n))_{a_n} = Σ(W ⊙ C), and C is the data side of the gradient.
+    """
+    n = len(actions)
+    select = csr_array((np.asarray(sample_weights, dtype=float), (actions, np.arange(n))),
+                       shape=(n_actions, n))  # fmt: skip
+    return np.asarray(select @ phi)
+
+
+def weighted_log_partition(
+    weights: np.ndarray, phi: np.ndarray, sample_weights: np.ndarray
+) -> tuple[float, np.ndarray]:
+    """Σ_n w_n log Σ_k exp((W φ(s_n))_k) and its gradient Σ_n w_n π(· | s_n) φ(s_n)ᵀ (K, D).
+
+    One matrix product each way and one ``exp`` over the (N, K) logits, in place.
+    """
+    z = phi @ weights.T
+    top = z.max(axis=1)
+    np.subtract(z, top[:, None], out=z)
+    np.exp(z, out=z)
+    total = z.sum(axis=1)
+    value = float(np.dot(sample_weights, top + np.log(total)))
+    z *= (sample_weights / total)[:, None]  # now w_n π(· | s_n)
+    return value, z.T @ phi
+
+
 def weighted_log_likelihood(
     weights: np.ndarray, phi: np.ndarray, actions: np.ndarray, sample_weights: np.ndarray
 ) -> tuple[float, np.ndarray]:
@@ -73,13 +104,9 @@ def weighted_log_likelihood(
     Returns:
         The value and ∂/∂W = Σ_n w_n (e_{a_n} − π(· | s_n)) φ(s_n)ᵀ.
     """
-    logp = log_softmax(phi @ weights.T)
-    rows = np.arange(len(actions))
-    value = float(np.dot(sample_weights, logp[rows, actions]))
-    residual = -np.exp(logp)
-    residual[rows, actions] += 1.0
-    grad = (residual * sample_weights[:, None]).T @ phi
-    return value, grad
+    chosen = chosen_statistics(phi, actions, sample_weights, weights.shape[0])
+    log_partition, expected = weighted_log_partition(weights, phi, sample_weights)
+    return float(np.sum(weights * chosen)) - log_partition, chosen - expected
 
 
 def fit_weighted_logistic(
@@ -95,22 +122,22 @@ def fit_weighted_logistic(
 
     Minimises −Σ_n w̃_n log π(a_n | s_n) + (l2 / 2) ‖W − W₀‖² with w̃ = w / Σ w (L-BFGS). The L2
     term makes the problem strictly convex (softmax is invariant to adding one vector to every
-    row of W) and keeps primitives without weighted samples where the old policy had them.
+    row of W) and keeps primitives without weighted samples where the old policy had them. The
+    part of the likelihood linear in W (:func:`chosen_statistics`) is computed once.
     """
     total = float(np.sum(sample_weights))
     if not total > 0:
         raise ValueError("sample weights must have a positive sum")
     w = np.asarray(sample_weights, dtype=float) / total
     shape = initial.shape
+    chosen = chosen_statistics(phi, actions, w, shape[0])
 
     def objective(flat: np.ndarray) -> tuple[float, np.ndarray]:
         W = flat.reshape(shape)
-        value, grad = weighted_log_likelihood(W, phi, actions, w)
+        log_partition, expected = weighted_log_partition(W, phi, w)
         delta = W - initial
-        return (
-            -value + 0.5 * l2 * float(np.sum(delta * delta)),
-            (-grad + l2 * delta).ravel(),
-        )
+        value = log_partition - float(np.sum(W * chosen)) + 0.5 * l2 * float(np.sum(delta * delta))
+        return value, (expected - chosen + l2 * delta).ravel()
 
     result = minimize(
         objective,

@@ -94,6 +94,19 @@ def test_log_likelihood_gradient_matches_finite_differences():
     np.testing.assert_allclose(grad, num, rtol=1e-6, atol=1e-8)
 
 
+def test_log_likelihood_value_is_the_weighted_sum_of_log_probabilities():
+    rng = np.random.default_rng(2)
+    phi = StimulusFeatures()(stimuli(40, 3))
+    W = rng.normal(0, 3.0, (6, phi.shape[1]))  # large logits: the stable form matters
+    a = rng.integers(0, 6, 40)
+    w = rng.random(40)
+    logits = phi @ W.T
+    direct = logits - np.log(np.exp(logits - logits.max(1, keepdims=True)).sum(1, keepdims=True))
+    direct -= logits.max(1, keepdims=True)
+    value, _ = weighted_log_likelihood(W, phi, a, w)
+    np.testing.assert_allclose(value, np.dot(w, direct[np.arange(40), a]), rtol=1e-12)
+
+
 def test_sampling_is_seeded_and_matches_probabilities():
     P = np.tile([[0.1, 0.6, 0.3]], (20000, 1))
     a1 = sample_categorical(P, np.random.default_rng(5))
