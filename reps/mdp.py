@@ -478,8 +478,16 @@ def learning_curves(
     return curves
 
 
-def random_policies(mdp: TabularMDP, n: int, rng: np.random.Generator) -> np.ndarray:
-    """N random initial policies (n, S, A): softmax of standard-normal logits per state."""
-    logits = rng.standard_normal((n, mdp.n_states, mdp.n_actions))
+def random_policies(
+    mdp: TabularMDP, n: int, rng: np.random.Generator, scale: float = 1.0
+) -> np.ndarray:
+    """N random initial policies (n, S, A): softmax of normal logits N(0, scale²) per state.
+
+    ``scale`` sets how far from uniform they are: 0 gives the uniform policy; at 1 a state's
+    probabilities are typically 0.2 / 0.8 on two actions.
+    """
+    if not (np.isfinite(scale) and scale >= 0):
+        raise ValueError(f"scale must be finite and >= 0, got {scale}")
+    logits = scale * rng.standard_normal((n, mdp.n_states, mdp.n_actions))
     w = np.exp(logits - logits.max(axis=2, keepdims=True))
     return w / w.sum(axis=2, keepdims=True)

@@ -58,12 +58,14 @@ def run_chunk(
     runs: int,
     updates: int,
     steps: int,
+    init_scale: float = 1.0,
 ) -> tuple[int, np.ndarray]:
     """Learning curves (runs, updates + 1) of one chunk of runs of one method on one problem."""
     mdp = PROBLEMS[problem]()
     p_index = list(PROBLEMS).index(problem)
     # The initial policies depend on (seed, problem, chunk) only: the same for every method.
-    policies = random_policies(mdp, runs, np.random.default_rng([seed, p_index, chunk]))
+    rng = np.random.default_rng([seed, p_index, chunk])
+    policies = random_policies(mdp, runs, rng, scale=init_scale)
     features = np.eye(mdp.n_states)
     if method == "reps":
         learner = REPSLearner(policies, features, **config)
@@ -82,6 +84,7 @@ def run_all(
     seed: int,
     workers: int,
     desc: str = "toy",
+    init_scale: float = 1.0,
 ) -> dict[tuple[str, str, int], np.ndarray]:
     """Run every (problem, method, config index) task over ``runs`` runs in parallel chunks.
 
@@ -93,6 +96,7 @@ def run_all(
         seed: the base seed.
         workers: processes.
         desc: progress-bar label.
+        init_scale: spread of the random initial policies (``reps.mdp.random_policies``).
 
     Returns:
         {(problem, method, task index): curves (runs, updates + 1)}.
@@ -107,7 +111,10 @@ def run_all(
         tqdm(total=len(jobs), desc=desc, unit="chunk", file=sys.stderr, leave=False) as bar,
     ):
         futures = {
-            pool.submit(run_chunk, t[0], t[1], t[2], seed, c, n, updates, steps): (i, t)
+            pool.submit(run_chunk, t[0], t[1], t[2], seed, c, n, updates, steps, init_scale): (
+                i,
+                t,
+            )
             for i, t, c, n in jobs
         }
         for future in as_completed(futures):
@@ -118,7 +125,9 @@ def run_all(
     return {k: np.vstack([v[c] for c in sorted(v)]) for k, v in parts.items()}
 
 
-def plot_problem(problem: str, results: dict, optimum: float, path: Path) -> None:
+def plot_problem(
+    problem: str, results: dict, optimum: float, path: Path, init_scale: float = 1.0
+) -> None:
     """Mean average reward against policy updates, the runs' interquartile band, the optimum."""
     import matplotlib
 
@@ -136,7 +145,10 @@ def plot_problem(problem: str, results: dict, optimum: float, path: Path) -> Non
     ax.axhline(optimum, color="k", ls="--", lw=1, label=f"optimum ({optimum:g})")
     ax.set_xlabel("policy updates")
     ax.set_ylabel("average reward")
-    ax.set_title(problem.replace("_", " ").title())
+    title = problem.replace("_", " ").title()
+    if init_scale != 1.0:
+        title += f" (initial logits N(0, {init_scale:g}²))"
+    ax.set_title(title)
     ax.legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     fig.savefig(path)
@@ -177,6 +189,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--reuse", type=int, default=REPS_REUSE, help="REPS sample re-use (footnote 2)"
     )
+    parser.add_argument(
+        "--init-scale",
+        type=float,
+        default=1.0,
+        help="spread of the random initial policies: logits N(0, s^2) (default 1; 0 = uniform)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--tuned", type=Path, default=TUNED_PATH, help="tuning record (JSON)")
@@ -185,10 +203,20 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--runs, --updates, --steps and --epsilon must be positive")
     if args.reuse < 0:
         parser.error("--reuse must be >= 0")
+    if not args.init_scale >= 0:
+        parser.error("--init-scale must be >= 0")
     configs = method_configs(args.tuned, args.epsilon, args.reuse)
     tasks = [(p, m, configs[p][m]) for p in PROBLEMS for m in METHODS]
     start = time.perf_counter()
-    curves = run_all(tasks, args.runs, args.updates, args.steps, args.seed, args.workers)
+    curves = run_all(
+        tasks,
+        args.runs,
+        args.updates,
+        args.steps,
+        args.seed,
+        args.workers,
+        init_scale=args.init_scale,
+    )
     elapsed = time.perf_counter() - start
     args.out.mkdir(parents=True, exist_ok=True)
     results: dict = {}
@@ -212,12 +240,14 @@ def main(argv: list[str] | None = None) -> int:
             results[problem],
             results[problem]["reps"]["optimum"],
             args.out / f"toy_{problem}.png",
+            init_scale=args.init_scale,
         )
     meta = {
         "runs": args.runs,
         "updates": args.updates,
         "steps": args.steps,
         "seed": args.seed,
+        "init_scale": args.init_scale,
         "sampling": "stationary",
         "seconds": elapsed,
     }

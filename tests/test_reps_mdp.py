@@ -103,6 +103,18 @@ def test_simulation_is_seeded():
     np.testing.assert_array_equal(a.actions, b.actions)
 
 
+def test_random_policies_spread_grows_with_scale_and_zero_is_uniform():
+    m = single_chain()
+    uniform = random_policies(m, 3, np.random.default_rng(4), scale=0.0)
+    np.testing.assert_allclose(uniform, 0.5)
+    spread = [np.abs(random_policies(m, 200, np.random.default_rng(4), scale=s) - 0.5).mean()
+              for s in (0.1, 1.0, 3.0)]  # fmt: skip
+    assert spread[0] < 0.05 < spread[1] < spread[2]
+    np.testing.assert_allclose(random_policies(m, 5, np.random.default_rng(4), scale=2.0).sum(2), 1)
+    with pytest.raises(ValueError, match="scale"):
+        random_policies(m, 2, np.random.default_rng(0), scale=-1.0)
+
+
 def test_bad_mdp_input():
     with pytest.raises(ValueError, match="distribution"):
         TabularMDP(np.ones((2, 2, 2)), np.zeros((2, 2)), np.array([0.5, 0.5]))
