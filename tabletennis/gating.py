@@ -15,6 +15,7 @@ update (the remedy for premature convergence, as in hierarchical REPS), and samp
 iterations can be re-used with importance weights (``sample_weights``).
 
 All the mathematics are pure functions of arrays (``gating_probabilities``,
+``chosen_statistics`` and ``weighted_log_partition``, the two parts of
 ``weighted_log_likelihood``, ``fit_weighted_logistic``, ``mean_kl``, ``mean_entropy``,
 ``bounded_step``, ``reps_gating_update``).
 """
