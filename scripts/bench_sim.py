@@ -15,7 +15,9 @@ threads is built, so the one-core run really has one):
   with generalisation, controls, batched simulation, labelling) in episodes and arm-scene steps
   per second;
 - the ratios pipeline / limit and all cores / one core, the CPU time of each pipeline stage per
-  episode (one core), and the peak resident memory of the process.
+  episode (one core), the ratio the pipeline would reach if all its Python were free (the limit
+  against the launch's and the stroke's physics: ``physics_bound_over_limit``), and the peak
+  resident memory of the process.
 
 Repeats interleave the measurements so that load from other processes hits them alike; rates
 are the best of ``--repeats`` (also the median). Wall-clock ratios on a machine that others load
@@ -252,6 +254,12 @@ def main() -> None:
         results["speedup_pipeline"] = (
             many["pipeline_steps_per_second"]["best"] / one["pipeline_steps_per_second"]["best"]
         )
+    # What the pipeline could reach if all its Python were free: the limit against the physics
+    # an episode needs (the launcher's ball-only rollouts and the stroke's own).
+    limit_seconds = EPISODE_STEPS / max(runs["1_core"]["zero_cpu"])
+    results["physics_bound_over_limit"] = limit_seconds / (
+        stage_cost["launch"] + stage_cost["simulation"]
+    )
     results["stage_cpu_ms_per_episode"] = {k: 1e3 * v for k, v in stage_cost.items()}
     results["stage_fraction"] = {k: v / total for k, v in stage_cost.items()}
     results["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -283,6 +291,10 @@ def main() -> None:
     print("  CPU ms per episode (one core): " + ", ".join(
         f"{k} {v:.2f}" for k, v in results["stage_cpu_ms_per_episode"].items()
     ))  # fmt: skip
+    print(
+        "  pipeline/limit with all Python free (one core, CPU): "
+        f"{results['physics_bound_over_limit']:.3f}"
+    )
     print(f"  peak memory {results['peak_rss_mb']:.0f} MB")
 
 
