@@ -22,12 +22,14 @@ from pathlib import Path
 
 import numpy as np
 
-from tabletennis import recording
-from tabletennis.episodes import build_controls, play_episodes
-from tabletennis.gating import initial_policy
-from tabletennis.launcher import launch_balls, predict_hitting_plane
-from tabletennis.library import default_library, load_library
-from tabletennis.simulator import BatchSimulator
+from tabletennis.episodes import play_episodes, record_episodes
+from tabletennis.io import recording
+from tabletennis.physics.simulator import BatchSimulator
+from tabletennis.policy.gating import initial_policy
+from tabletennis.primitives.library import default_library, load_library
+from tabletennis.primitives.strokes import build_controls
+from tabletennis.stimulus.launcher import launch_balls
+from tabletennis.stimulus.prediction import predict_hitting_plane
 
 
 def best_of(repeats: int, fn) -> tuple[float, object]:
@@ -69,7 +71,7 @@ def main() -> None:
         path = args.out or Path(tmp) / "bench.rrd"
         rec_seconds, summary = best_of(
             args.repeats,
-            lambda: recording.record_episodes(
+            lambda: record_episodes(
                 path,
                 library,
                 balls,

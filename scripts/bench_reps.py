@@ -9,7 +9,7 @@ primitive's hitting point; actions drawn from a random softmax gating), for N ep
 ``--episodes`` and RBF grids in ``--grids`` (D = 6 + gy * gz features). Timed separately: the
 dual solve on the baseline features the gating uses (``reps.contextual.contextual_reps`` on the
 affine columns), the dual on all D features, the weighted fit
-(``tabletennis.gating.fit_weighted_logistic``), the KL-bounded step and the whole
+(``tabletennis.policy.gating.fit_weighted_logistic``), the KL-bounded step and the whole
 ``reps_gating_update``. Model-based: ``reps.model_based.model_based_update`` on
 ``reps.mdp.random_mdp(S, A)`` with one-hot features and the uniform policy's state-action
 distribution, S in ``--states``. Times are CPU seconds, best of ``--repeats``, with BLAS on one
@@ -39,9 +39,9 @@ import numpy as np  # noqa: E402
 from reps.contextual import contextual_reps  # noqa: E402
 from reps.mdp import random_mdp, stationary_distribution, uniform_policy  # noqa: E402
 from reps.model_based import model_based_update  # noqa: E402
-from tabletennis.constants import HITTING_PLANE_X, HITTING_REGION_Y, HITTING_REGION_Z  # noqa: E402
-from tabletennis.features import AFFINE_COLUMNS, StimulusFeatures  # noqa: E402
-from tabletennis.gating import (  # noqa: E402
+from tabletennis.physics.constants import HITTING_PLANE_X, HITTING_REGION_Y, HITTING_REGION_Z  # noqa: E402
+from tabletennis.policy.features import AFFINE_COLUMNS, StimulusFeatures  # noqa: E402
+from tabletennis.policy.gating import (  # noqa: E402
     bounded_step,
     fit_weighted_logistic,
     log_softmax,

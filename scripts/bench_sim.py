@@ -40,16 +40,17 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from tabletennis import scene
 from tabletennis.backends import LocalBackend
-from tabletennis.constants import EPISODE_STEPS
 from tabletennis.episodes import controls_from_plan, plan_strokes
 from tabletennis.evaluation import BallSource, play_policy
-from tabletennis.gating import initial_policy
-from tabletennis.launcher import initial_ball_states, predict_hitting_plane
-from tabletennis.library import default_library
-from tabletennis.outcomes import SensorLayout, label_sensordata
-from tabletennis.simulator import BatchSimulator
+from tabletennis.physics import scene
+from tabletennis.physics.balls import initial_ball_states
+from tabletennis.physics.constants import EPISODE_STEPS
+from tabletennis.physics.outcomes import SensorLayout, label_sensordata
+from tabletennis.physics.simulator import BatchSimulator
+from tabletennis.policy.gating import initial_policy
+from tabletennis.primitives.library import default_library
+from tabletennis.stimulus.prediction import predict_hitting_plane
 
 _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 

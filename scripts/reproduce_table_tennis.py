@@ -22,9 +22,9 @@ import numpy as np  # noqa: E402
 
 from tabletennis.backends import LocalBackend  # noqa: E402
 from tabletennis.evaluation import evaluate, wilson_interval  # noqa: E402
-from tabletennis.gating import DEFAULT_TEMPERATURE, initial_policy  # noqa: E402
-from tabletennis.library import default_library, load_library  # noqa: E402
-from tabletennis.plots import PAPER_RATES, experiment_curves  # noqa: E402
+from tabletennis.io.plots import PAPER_RATES, experiment_curves  # noqa: E402
+from tabletennis.policy.gating import DEFAULT_TEMPERATURE, initial_policy  # noqa: E402
+from tabletennis.primitives.library import default_library, load_library  # noqa: E402
 from tabletennis.training import TrainingConfig, train  # noqa: E402
 
 EVAL_SEED_OFFSET = 10_000  # evaluation seeds differ from every training seed

@@ -11,9 +11,15 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
+
+from tabletennis.episodes import play_episodes
+from tabletennis.physics.balls import BallStates, Stimulus
+from tabletennis.physics.outcomes import EpisodeOutcomes
+from tabletennis.physics.simulator import BatchSimulator
+from tabletennis.primitives.library import PrimitiveLibrary
 
 Progress = Callable[[int, int, dict], None]
 
@@ -23,14 +29,14 @@ class EpisodeBatch:
     """One batch of episodes to simulate.
 
     Attributes:
-        balls: the launched balls (``tabletennis.launcher.BallStates``, N rows).
+        balls: the launched balls (N rows).
         indices: the primitive chosen for each ball, (N,) int.
-        stimulus: the predicted hitting-plane crossing of the balls (``Stimulus``), if known.
+        stimulus: the predicted hitting-plane crossing of the balls, if known.
     """
 
-    balls: Any
+    balls: BallStates
     indices: np.ndarray
-    stimulus: Any = None
+    stimulus: Stimulus | None = None
 
 
 class Backend(Protocol):
@@ -38,12 +44,12 @@ class Backend(Protocol):
 
     def play_batches(
         self,
-        library: Any,
+        library: PrimitiveLibrary,
         batches: Sequence[EpisodeBatch],
         *,
         generalize: bool = True,
         progress: Progress | None = None,
-    ) -> list[Any]:
+    ) -> list[EpisodeOutcomes]:
         """Simulate every batch; returns one ``EpisodeOutcomes`` per batch, in order."""
         ...
 
@@ -57,28 +63,24 @@ class LocalBackend:
 
     def __init__(self, threads: int | None = None) -> None:
         self.threads = threads
-        self._simulator: Any = None
+        self._simulator: BatchSimulator | None = None
 
-    def simulator(self) -> Any:
-        """The (lazily built) ``tabletennis.simulator.BatchSimulator`` shared by all batches."""
+    def simulator(self) -> BatchSimulator:
+        """The (lazily built) batched simulator shared by all batches."""
         if self._simulator is None:
-            from tabletennis.simulator import BatchSimulator
-
             kwargs = {} if self.threads is None else {"nthread": self.threads}
             self._simulator = BatchSimulator(**kwargs)
         return self._simulator
 
     def play_batches(
         self,
-        library: Any,
+        library: PrimitiveLibrary,
         batches: Sequence[EpisodeBatch],
         *,
         generalize: bool = True,
         progress: Progress | None = None,
-    ) -> list[Any]:
+    ) -> list[EpisodeOutcomes]:
         """Simulate the batches one after another with ``tabletennis.episodes.play_episodes``."""
-        from tabletennis.episodes import play_episodes
-
         simulator = self.simulator()
         results = []
         for done, batch in enumerate(batches, start=1):
@@ -105,15 +107,15 @@ class LocalBackend:
 
 def play_split(
     backend: Backend,
-    library: Any,
-    balls: Any,
+    library: PrimitiveLibrary,
+    balls: BallStates,
     indices: np.ndarray,
     *,
-    stimulus: Any = None,
+    stimulus: Stimulus | None = None,
     generalize: bool = True,
     batch_size: int = 256,
     progress: Progress | None = None,
-) -> Any:
+) -> EpisodeOutcomes:
     """Play one long list of episodes on ``backend`` in batches of ``batch_size``; one result.
 
     For callers whose episodes are already drawn (the oracle: every primitive against every
@@ -132,8 +134,6 @@ def play_split(
     Returns:
         The ``EpisodeOutcomes`` of the N episodes, in order.
     """
-    from tabletennis.outcomes import EpisodeOutcomes
-
     if batch_size <= 0:
         raise ValueError(f"batch_size must be positive, got {batch_size}")
     indices = np.asarray(indices)

@@ -1,58 +1,43 @@
 """The ``tabletennis`` command line: a thin dispatcher over ``tabletennis.commands``.
 
-Every sub-command has ``--help``, ``--seed`` and ``--json``. Bad input (a ``ValueError``, which
-includes ``tabletennis.errors.UsageError``, or a missing file) is reported as one line on stderr
-with exit code 2, never as a traceback (set ``TABLETENNIS_DEBUG=1`` to see one).
+Every sub-command has ``--help``, ``--seed`` and ``--json``. Bad input (a
+``tabletennis.errors.UsageError``, or a file the system cannot open) is reported as one line on
+stderr with exit code 2. Anything else is a bug: it exits with code 1 and its traceback on
+stderr (never disguised as a usage error).
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
-import os
 import sys
+import traceback
 from collections.abc import Sequence
 
+from tabletennis.commands import evaluate, library, oracle, record, render, replay, train
 from tabletennis.commands._common import non_negative_int
+from tabletennis.errors import UsageError
 
-#: Sub-command modules under ``tabletennis.commands``, in the order ``--help`` lists them.
-COMMAND_MODULES = (
-    "library",
-    "oracle",
-    "evaluate",
-    "train",
-    "record",
-    "replay",
-    "render",
-)
+#: The sub-command modules, in the order ``--help`` lists them.
+COMMANDS = (library, oracle, evaluate, train, record, replay, render)
+#: Exit codes: success, an internal error (a bug), bad input, interrupted (as a shell reports it).
+EXIT_OK, EXIT_INTERNAL, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line and exit code 2."""
 
     def error(self, message: str) -> None:  # noqa: D102
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-def _available_commands() -> list:
-    modules = []
-    for name in COMMAND_MODULES:
-        try:
-            modules.append(importlib.import_module(f"tabletennis.commands.{name}"))
-        except ModuleNotFoundError as exc:
-            if exc.name != f"tabletennis.commands.{name}":
-                raise
-    return modules
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """Build the top-level parser with one sub-parser per available command."""
+    """Build the top-level parser with one sub-parser per command."""
     parser = _Parser(
         prog="tabletennis",
         description="Robot table tennis in MuJoCo: primitives, a gating network and REPS.",
     )
     subparsers = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for module in _available_commands():
+    for module in COMMANDS:
         sub = subparsers.add_parser(module.NAME, help=module.HELP, description=module.HELP)
         sub.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default 0)")
         sub.add_argument(
@@ -63,21 +48,36 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _input_error(exc: BaseException) -> str | None:
+    """The one-line message of an error caused by the user's input, or None for a bug."""
+    if isinstance(exc, UsageError):
+        return str(exc).splitlines()[0] if str(exc) else "bad input"
+    if isinstance(exc, OSError) and exc.filename is not None:  # a file the system refused
+        return f"{exc.filename}: {exc.strerror or type(exc).__name__}"
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the process exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args._run(args) or 0)
+        return int(args._run(args) or EXIT_OK)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
-        return 130
-    except (ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryError) as exc:
-        if os.environ.get("TABLETENNIS_DEBUG"):
-            raise
-        message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        return EXIT_INTERRUPTED
+    except Exception as exc:
+        message = _input_error(exc)
+        if message is None:
+            traceback.print_exc()
+            print(
+                f"{parser.prog} {args.command}: internal error (a bug, please report it with the "
+                "traceback above)",
+                file=sys.stderr,
+            )
+            return EXIT_INTERNAL
         print(f"{parser.prog} {args.command}: error: {message}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
 
 
 if __name__ == "__main__":

@@ -7,9 +7,9 @@ preset (drawn with the environment's random state). Actions are the 7 joint posi
 velocities and the ball's position and velocity (the free-paddle test scene works the same way
 with its 6 joints). Every physics step's contact sensors are
 recorded, and the episode is labelled with the same rules as the batched simulator
-(``tabletennis.outcomes``): the reward is 1 on the step at which the ball is returned (it lands
-on the opponent's half after a legal hit), else 0, and the episode ends as soon as the outcome
-is decided or at ``EPISODE_HORIZON``.
+(``tabletennis.physics.outcomes``): the reward is 1 on the step at which the ball is returned
+(it lands on the opponent's half after a legal hit), else 0, and the episode ends as soon as the
+outcome is decided or at ``EPISODE_HORIZON``.
 """
 
 from __future__ import annotations
@@ -26,17 +26,26 @@ from dm_control.rl import control  # noqa: E402
 from dm_control.suite import base  # noqa: E402
 from dm_env import specs  # noqa: E402
 
-from tabletennis import scene  # noqa: E402
-from tabletennis.constants import EPISODE_HORIZON, TIMESTEP  # noqa: E402
-from tabletennis.launcher import BallStates, launch_balls  # noqa: E402
-from tabletennis.outcomes import Outcome, SensorLayout, label_sensordata  # noqa: E402
+from tabletennis.physics import scene  # noqa: E402
+from tabletennis.physics.balls import BallStates, initial_ball_states  # noqa: E402
+from tabletennis.physics.constants import EPISODE_HORIZON, TIMESTEP  # noqa: E402
+from tabletennis.physics.outcomes import (  # noqa: E402
+    Outcome,
+    SensorLayout,
+    label_sensordata,
+    unstable_episodes,
+)
+from tabletennis.stimulus.launcher import launch_balls  # noqa: E402
 
 #: Default control period (s): 10 physics steps per action.
 CONTROL_TIMESTEP = 0.01
 
 
 class TableTennisPhysics(dm_mujoco.Physics):
-    """dm_control physics of the scene that records sensordata after every physics step."""
+    """dm_control physics of a table-tennis scene, with named accessors and a sensor record.
+
+    Every physics step's sensordata is kept (the outcome rules read the whole episode).
+    """
 
     def _reset_recording(self) -> None:
         self._rows: list[np.ndarray] = []
@@ -57,6 +66,37 @@ class TableTennisPhysics(dm_mujoco.Physics):
             return np.zeros((1, 0, self.model.nsensordata))
         return np.stack(rows)[None]
 
+    def recorded_steps(self) -> int:
+        """Physics steps recorded in this episode."""
+        return len(getattr(self, "_rows", []))
+
+    def reset_to_ball(self, ball: BallStates) -> None:
+        """The ``home`` keyframe with the (single) ball at its launch state; clears the record."""
+        model, data = self.model.ptr, self.data.ptr
+        state = initial_ball_states(model, ball)[0]
+        mujoco.mj_setState(model, data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        data.ctrl[:] = scene.home_ctrl(model)
+        mujoco.mj_forward(model, data)
+        self._reset_recording()
+
+    def ball_position(self) -> np.ndarray:
+        """The ball's centre (3,), world frame."""
+        return self.named.data.qpos["ball_free"][:3].copy()
+
+    def ball_velocity(self) -> np.ndarray:
+        """The ball's linear velocity (3,), world frame."""
+        return self.named.data.qvel["ball_free"][:3].copy()
+
+    def actuated_joint_positions(self) -> np.ndarray:
+        """Positions of the joints the actuators drive, in actuator order."""
+        joints = self.model.actuator_trnid[:, 0]
+        return self.data.qpos[self.model.jnt_qposadr[joints]].copy()
+
+    def actuated_joint_velocities(self) -> np.ndarray:
+        """Velocities of the joints the actuators drive, in actuator order."""
+        joints = self.model.actuator_trnid[:, 0]
+        return self.data.qvel[self.model.jnt_dofadr[joints]].copy()
+
 
 class TableTennisTask(base.Task):
     """Return a launched ball: reward 1 at the return, the episode ends once it is decided."""
@@ -65,31 +105,27 @@ class TableTennisTask(base.Task):
         """Build the task.
 
         Args:
-            preset: the launcher preset of the balls (``tabletennis.launcher.PRESETS``).
+            preset: the launcher preset of the balls (``tabletennis.stimulus.launcher.PRESETS``).
             random: a seed or ``numpy.random.RandomState`` for the balls.
         """
         super().__init__(random=random)
         self._preset = preset
         self._layout: SensorLayout | None = None
         self._label: int | None = None
+        self._labelled_steps = 0
         self._rewarded = False
         self.ball: BallStates | None = None
 
     def initialize_episode(self, physics: TableTennisPhysics) -> None:
         """Reset to ``home`` and launch one ball."""
-        model, data = physics.model.ptr, physics.data.ptr
-        mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
         seed = int(self.random.randint(0, 2**31 - 1))
         self.ball = launch_balls(self._preset, 1, seed)
-        joint = model.joint("ball_free")
-        qpos, dof = joint.qposadr[0], joint.dofadr[0]
-        data.qpos[qpos : qpos + 7] = np.concatenate([self.ball.position[0], [1.0, 0, 0, 0]])
-        data.qvel[dof : dof + 6] = np.concatenate([self.ball.velocity[0], self.ball.spin[0]])
-        mujoco.mj_forward(model, data)
-        physics._reset_recording()
-        self._layout = SensorLayout.from_model(model)
+        physics.reset_to_ball(self.ball)
+        self._layout = SensorLayout.from_model(physics.model.ptr)
         self._label = None
+        self._labelled_steps = 0
         self._rewarded = False
+        super().initialize_episode(physics)
 
     def action_spec(self, physics: TableTennisPhysics) -> specs.BoundedArray:
         """Seven joint position targets within the actuators' control ranges."""
@@ -107,31 +143,34 @@ class TableTennisTask(base.Task):
         physics.set_control(action)
 
     def after_step(self, physics: TableTennisPhysics) -> None:
-        """Label the episode so far.
+        """Label the episode so far, once something happened that can decide it.
 
         It is decided once the ball lands after a hit, at a fault that no later contact undoes
-        (arm collision, double touch, volley), or at the horizon.
+        (arm collision, double touch, volley, an unstable simulation), or at the horizon. Only
+        contacts and instabilities change a label, so the episode is relabelled only after
+        steps that had one (and at the horizon): linear, not quadratic, in its length.
         """
-        outcomes = label_sensordata(self._layout, physics.recorded_sensordata())
+        super().after_step(physics)
+        rows = physics.recorded_sensordata()[0]
+        new = rows[max(self._labelled_steps - 1, 0) :]  # with the last labelled row: clock jumps
+        self._labelled_steps = len(rows)
+        at_horizon = physics.data.time >= EPISODE_HORIZON - 0.5 * TIMESTEP
+        if not (at_horizon or _may_decide(self._layout, new)):
+            return
+        outcomes = label_sensordata(self._layout, rows[None])
         label = int(outcomes.label[0])
         landed = bool(np.isfinite(outcomes.landing_point[0]).all())
         final = label in (Outcome.ARM_COLLISION, Outcome.DOUBLE_TOUCH, Outcome.INVALID)
-        if landed or final or physics.data.time >= EPISODE_HORIZON - 0.5 * TIMESTEP:
+        if landed or final or at_horizon:
             self._label = label
 
     def get_observation(self, physics: TableTennisPhysics) -> collections.OrderedDict:
         """Positions and velocities of the actuated joints, position and velocity of the ball."""
-        model, data = physics.model.ptr, physics.data.ptr
-        joint = model.joint("ball_free")
-        qpos, dof = joint.qposadr[0], joint.dofadr[0]
-        actuated = model.actuator_trnid[:, 0]  # the joints that the actions drive, in order
-        arm_q = data.qpos[model.jnt_qposadr[actuated]].copy()
-        arm_v = data.qvel[model.jnt_dofadr[actuated]].copy()
         obs = collections.OrderedDict()
-        obs["joint_positions"] = arm_q
-        obs["joint_velocities"] = arm_v
-        obs["ball_position"] = np.array(data.qpos[qpos : qpos + 3])
-        obs["ball_velocity"] = np.array(data.qvel[dof : dof + 3])
+        obs["joint_positions"] = physics.actuated_joint_positions()
+        obs["joint_velocities"] = physics.actuated_joint_velocities()
+        obs["ball_position"] = physics.ball_position()
+        obs["ball_velocity"] = physics.ball_velocity()
         return obs
 
     def get_reward(self, physics: TableTennisPhysics) -> float:
@@ -149,6 +188,20 @@ class TableTennisTask(base.Task):
     def outcome(self) -> Outcome | None:
         """The episode's outcome once decided, else None."""
         return None if self._label is None else Outcome(self._label)
+
+
+#: The contact channels of ``SensorLayout`` whose events can decide an outcome.
+_DECIDING_CHANNELS = ("ball_paddle", "ball_own", "ball_opponent", "ball_net", "ball_floor",
+                      "arm_table", "arm_net")  # fmt: skip
+
+
+def _may_decide(layout: SensorLayout, rows: np.ndarray) -> bool:
+    """Whether new sensor rows (steps, nsensordata) hold a contact or an instability."""
+    if rows.size == 0:
+        return False
+    if unstable_episodes(layout, rows[None])[0]:
+        return True
+    return any(bool(np.any(layout.channel(rows[None], c) > 0)) for c in _DECIDING_CHANNELS)
 
 
 def make_environment(

@@ -1,309 +1,61 @@
-"""Stimulus + chosen primitive → arm controls → simulated outcomes; and the selection oracle.
+"""Episodes: incoming balls + chosen primitives → controls → simulated outcomes (and recordings).
 
-A primitive is triggered by the stimulus (the ball's predicted crossing of the hitting plane):
-it starts ``hitting_time`` before the predicted arrival (or at launch with a compressed
-duration when the ball arrives sooner), so that its hit meets the ball. With generalisation the
-primitive's hitting configuration is adapted to the predicted ball: its hitting point is moved
-towards the ball's predicted position, but at most ``GENERALIZATION_RADIUS`` away from the
-primitive's own (a local expert), the mirror law is re-solved for the predicted incoming
-velocity and inverse kinematics, started from the primitive's ``q_hit``, gives the new ``q_hit``
-and ``qd_hit``. The controls are position targets with velocity and inertia feed-forward
-(``u = q + (kv qd + M(q_hit) qdd) / kp``) so that the position servos track the DMP, built for
-whole batches with numpy (no per-step Python loop).
+``simulate_episodes`` is the one place where strokes meet the simulator: it plans the strokes
+(``tabletennis.primitives.strokes``), builds their controls chunk by chunk as the batched
+simulator asks for them (bounded memory), and labels strokes that break joint or velocity limits
+(or whose generalisation has no IK solution) ``INVALID``. ``play_episodes`` keeps only the
+outcomes; ``record_episodes`` keeps the states too and writes them to a Rerun recording.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
 
-import mujoco
 import numpy as np
 
-from tabletennis.aiming import aim_return, default_target
-from tabletennis.arm import HOME_QPOS, JOINT_LIMITS, N_JOINTS, VELOCITY_LIMITS, arm_model
-from tabletennis.constants import EPISODE_HORIZON, TIMESTEP
-from tabletennis.dmp import StrikingDMP, derivative, polyval
-from tabletennis.kinematics import _ik_once, _kin, joint_velocity
-from tabletennis.library import CONTACT_OFFSET, JOINT_MARGIN, PrimitiveLibrary
-
-#: Half-widths (m) in y and z of the box around a primitive's hitting point within which
-#: generalisation moves its hitting point (the library grid spacing is 0.2 m by 0.12 m).
-GENERALIZATION_RADIUS = (0.16, 0.10)
-#: Episode length (s) after launch.
-DEFAULT_HORIZON = EPISODE_HORIZON
-_CHUNK = 128  # episodes per block when building controls (bounds the memory of temporaries)
-
-
-@dataclasses.dataclass(frozen=True)
-class StrokePlan:
-    """The strokes of a batch of episodes, before they become controls.
-
-    Attributes:
-        q_hit: Hitting configurations (N, 7).
-        qd_hit: Joint velocities at the hit (N, 7).
-        start_time: When each movement starts (N,), seconds after launch.
-        duration: Movement duration up to the hit (N,).
-        return_time: Follow-through and return durations (N,).
-        feasible: (N,) whether the stroke respects joint and velocity limits (and the stimulus
-            was valid); infeasible episodes hold the home posture.
-    """
-
-    q_hit: np.ndarray
-    qd_hit: np.ndarray
-    start_time: np.ndarray
-    duration: np.ndarray
-    return_time: np.ndarray
-    feasible: np.ndarray
-
-    def subset(self, idx: np.ndarray | slice) -> StrokePlan:
-        """The plan of the episodes ``idx``."""
-        return StrokePlan(*(getattr(self, f.name)[idx] for f in dataclasses.fields(self)))
-
-
-def _servo_gains() -> tuple[np.ndarray, np.ndarray]:
-    model = arm_model()
-    kp = model.actuator_gainprm[:N_JOINTS, 0].copy()
-    kv = -model.actuator_biasprm[:N_JOINTS, 2].copy()
-    return kp, kv
-
-
-def _mass_matrices(q: np.ndarray) -> np.ndarray:
-    """Joint-space inertia matrices (N, 7, 7) (armature included) at configurations (N, 7)."""
-    kin = _kin()
-    out = np.empty((q.shape[0], N_JOINTS, N_JOINTS))
-    full = np.zeros((kin.model.nv, kin.model.nv))
-    for k in range(q.shape[0]):  # one MuJoCo call per episode, not per step
-        kin.update(q[k])
-        mujoco.mj_crb(kin.model, kin.data)
-        mujoco.mj_fullM(kin.model, kin.data, full)
-        out[k] = full[:N_JOINTS, :N_JOINTS]
-    return out
-
-
-def generalize_strokes(
-    library: PrimitiveLibrary,
-    indices: np.ndarray,
-    position: np.ndarray,
-    velocity: np.ndarray,
-    *,
-    radius: tuple[float, float] = GENERALIZATION_RADIUS,
-    iterations: int = 25,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Adapt primitives to predicted balls: new ``q_hit``, ``qd_hit`` and IK success (N,).
-
-    The hitting point moves to the predicted ball position clipped to the box of half-widths
-    ``radius`` (y, z) around the primitive's own hitting point; the mirror law is re-solved
-    there for the predicted incoming velocity; IK starts from the primitive's ``q_hit``.
-    """
-    indices = np.asarray(indices, dtype=int)
-    hp = library.hitting_points[indices]
-    delta = np.asarray(position, dtype=float) - hp
-    delta[:, 0] = 0.0
-    delta[:, 1] = np.clip(delta[:, 1], -radius[0], radius[0])
-    delta[:, 2] = np.clip(delta[:, 2], -radius[1], radius[1])
-    point = hp + delta
-    flight = np.array([float(library.config.get("flight_time", 0.55))])
-    aim = aim_return(point, velocity, default_target(point), flight[0])
-    backhand = np.array([library[i].stroke == "backhand" for i in indices])
-    face = np.where(backhand[:, None], -aim.normal, aim.normal)
-    centre = point - CONTACT_OFFSET * aim.normal
-    q_prim = library.stacked("q_hit")[indices]
-    kin = _kin()
-    q_new = np.empty_like(q_prim)
-    qd_new = np.empty_like(q_prim)
-    ok = np.empty(len(indices), dtype=bool)
-    for k in range(len(indices)):  # per episode (small IK problems), not per time step
-        q, pe, ne, _ = _ik_once(
-            kin, centre[k], face[k], q_prim[k], q_prim[k], iterations, 1e-4, 0.0, 3e-4, 2e-3
-        )
-        q_new[k] = q
-        ok[k] = pe < 3e-3 and ne < 0.03
-        qd_new[k] = joint_velocity(q, aim.paddle_velocity[k])
-    return q_new, qd_new, ok
-
-
-def plan_strokes(
-    library: PrimitiveLibrary,
-    indices: np.ndarray,
-    stimulus,
-    *,
-    generalize: bool = True,
-) -> StrokePlan:
-    """Choose hitting configurations and timing for each episode (see the module docstring)."""
-    indices = np.asarray(indices, dtype=int)
-    n = len(indices)
-    if stimulus.position.shape[0] != n:
-        raise ValueError(f"{n} primitive indices for {stimulus.position.shape[0]} stimuli")
-    if n and (indices.min() < 0 or indices.max() >= len(library)):
-        raise ValueError(f"primitive index out of range for a library of {len(library)}")
-    valid = np.asarray(stimulus.valid, dtype=bool).copy()
-    if generalize:
-        q_hit, qd_hit, ok = generalize_strokes(
-            library, indices, stimulus.position, stimulus.velocity
-        )
-        valid &= ok
-    else:
-        q_hit = library.stacked("q_hit")[indices]
-        qd_hit = library.stacked("qd_hit")[indices]
-    nominal = library.stacked("hitting_time")[indices]
-    arrival = np.where(valid, np.asarray(stimulus.time, dtype=float), nominal + 1.0)
-    duration = np.clip(np.minimum(nominal, arrival), 0.05, None)
-    start = arrival - duration
-    ret = library.stacked("return_time")[indices]
-    feasible = valid & _feasible(q_hit, qd_hit, duration, ret)
-    return StrokePlan(q_hit, qd_hit, start, duration, ret, feasible)
-
-
-def _feasible(
-    q_hit: np.ndarray, qd_hit: np.ndarray, duration: np.ndarray, return_time: np.ndarray
-) -> np.ndarray:
-    """Whether each stroke (N,) stays within joint limits (with margin) and velocity limits."""
-    out = np.empty(q_hit.shape[0], dtype=bool)
-    dmp = StrikingDMP()
-    s = np.linspace(0.0, 1.0, 161)
-    for lo in range(0, q_hit.shape[0], _CHUNK):
-        sl = slice(lo, lo + _CHUNK)
-        t_total = duration[sl] + return_time[sl]
-        t = s[None, :] * t_total[:, None]
-        q, qd, _ = _trajectory_rows(dmp, t, q_hit[sl], qd_hit[sl], duration[sl], return_time[sl])
-        inside = (q >= JOINT_LIMITS[:, 0] + JOINT_MARGIN) & (q <= JOINT_LIMITS[:, 1] - JOINT_MARGIN)
-        slow = np.abs(qd) <= VELOCITY_LIMITS
-        out[sl] = inside.all(axis=(1, 2)) & slow.all(axis=(1, 2))
-    return out
-
-
-def _trajectory_rows(dmp, t, q_hit, qd_hit, duration, return_time):
-    """DMP trajectories for rows with their own return times (grouped by return time)."""
-    q = np.empty(t.shape + (N_JOINTS,))
-    qd = np.empty_like(q)
-    qdd = np.empty_like(q)
-    for rt in np.unique(return_time):
-        rows = np.flatnonzero(return_time == rt)
-        a, b, c = dmp.trajectory(
-            t[rows], HOME_QPOS, q_hit[rows], qd_hit[rows], duration[rows], HOME_QPOS, float(rt)
-        )
-        q[rows], qd[rows], qdd[rows] = a, b, c
-    return q, qd, qdd
-
-
-def controls_from_plan(plan: StrokePlan, horizon: float = DEFAULT_HORIZON) -> np.ndarray:
-    """Position targets (N, T, 7) for the plan, ``T = round(horizon / TIMESTEP)``.
-
-    The target applied at step k drives the state at time ``(k + 1) * TIMESTEP``; infeasible
-    episodes hold the home posture.
-    """
-    n = plan.q_hit.shape[0]
-    steps = int(round(horizon / TIMESTEP))
-    times = (np.arange(steps) + 1) * TIMESTEP
-    kp, kv = _servo_gains()
-    dmp = StrikingDMP()
-    r, rd, rdd = dmp.forcing_response()
-    forcing = bool(np.any(r) or np.any(rdd))
-    out = np.empty((n, steps, N_JOINTS))
-    for lo in range(0, n, _CHUNK):
-        sl = slice(lo, lo + _CHUNK)
-        ctrl = _servo_targets(dmp, plan, sl, times, kp, kv, (r, rd, rdd) if forcing else None)
-        ctrl[~plan.feasible[sl]] = HOME_QPOS
-        out[sl] = ctrl
-    return out
-
-
-def _servo_targets(dmp, plan, sl, times, kp, kv, forcing):
-    """Targets ``u = q + (kv qd + M qdd) / kp`` as piecewise polynomials, evaluated in place.
-
-    ``u`` is continuous at the hit, so ``u(t) = u1(clip(tau, 0, T)) + u2(clip(tau - T, 0, R))
-    - u2(0)`` with the two phases' polynomials ``u1`` and ``u2``.
-    """
-    mass = _mass_matrices(plan.q_hit[sl]) / kp[None, :, None]
-    gain = (kv / kp)[None, None, :]
-    tau = times[None, :] - plan.start_time[sl, None]
-    big_t = plan.duration[sl]
-    out = None
-    for rt in np.unique(plan.return_time[sl]):
-        rows = np.flatnonzero(plan.return_time[sl] == rt)
-        c1, c2 = dmp.coefficients(
-            HOME_QPOS, plan.q_hit[sl][rows], plan.qd_hit[sl][rows], big_t[rows], HOME_QPOS,
-            float(rt),
-        )  # fmt: skip
-        m = mass[rows]
-        u1 = c1 + gain * derivative(c1) + np.einsum("nij,npj->npi", m, derivative(derivative(c1)))
-        u2 = c2 + gain * derivative(c2) + np.einsum("nij,npj->npi", m, derivative(derivative(c2)))
-        t_rows = tau[rows]
-        part = polyval(u1, np.clip(t_rows, 0.0, big_t[rows, None]))
-        part += polyval(u2, np.clip(t_rows - big_t[rows, None], 0.0, float(rt)))
-        part -= u2[:, :1, :]
-        if forcing is not None:
-            r, rd, rdd = forcing
-            s = np.clip(t_rows / big_t[rows, None], 0.0, 1.0)
-            pos = s * (r.shape[0] - 1)
-            i0 = np.minimum(pos.astype(int), r.shape[0] - 2)
-            w = (pos - i0)[..., None]
-            tt = big_t[rows, None, None]
-            lerp = [(1 - w) * a[i0] + w * a[i0 + 1] for a in (r, rd, rdd)]
-            part += lerp[0] + gain * lerp[1] / tt + np.einsum("nij,ntj->nti", m, lerp[2]) / tt**2
-        if out is None:
-            out = np.empty((tau.shape[0],) + part.shape[1:])
-        out[rows] = part
-    return out
-
-
-def build_controls(
-    library: PrimitiveLibrary,
-    indices: np.ndarray,
-    stimulus,
-    *,
-    generalize: bool = True,
-    horizon: float = DEFAULT_HORIZON,
-) -> np.ndarray:
-    """Arm controls (N, T, 7) for playing primitive ``indices[n]`` against stimulus ``n``.
-
-    Args:
-        library: The primitive library.
-        indices: Primitive index per episode (N,).
-        stimulus: The :class:`tabletennis.launcher.Stimulus` of the N balls.
-        generalize: Adapt each primitive to its predicted ball (see the module docstring).
-        horizon: Episode length in seconds (T = horizon / TIMESTEP steps).
-
-    Returns:
-        Position targets for ``actuator1`` … ``actuator7`` at every physics step.
-    """
-    plan = plan_strokes(library, indices, stimulus, generalize=generalize)
-    return controls_from_plan(plan, horizon)
-
+from tabletennis.errors import UsageError
+from tabletennis.io.recording import DEFAULT_STATE_STRIDE, RecordingSummary, write_recording
+from tabletennis.physics.balls import BallStates, Stimulus
+from tabletennis.physics.outcomes import EpisodeOutcomes
+from tabletennis.physics.simulator import BatchSimulator, SimulationResult
+from tabletennis.policy.gating import GatingPolicy, sample_categorical
+from tabletennis.primitives.library import PrimitiveLibrary
+from tabletennis.primitives.strokes import controls_from_plan, plan_strokes
+from tabletennis.stimulus.prediction import predict_hitting_plane
 
 ProgressFn = Callable[[int, int, dict], None]
 
 
-def play_episodes(
+def simulate_episodes(
     library: PrimitiveLibrary,
-    balls,
+    balls: BallStates,
     indices: np.ndarray,
     *,
-    stimulus=None,
+    stimulus: Stimulus | None = None,
     generalize: bool = True,
-    simulator=None,
+    simulator: BatchSimulator | None = None,
+    keep_states: bool = False,
+    state_stride: int = 1,
     progress: ProgressFn | None = None,
-):
-    """Simulate primitive ``indices[n]`` against ball ``n``; returns the ``EpisodeOutcomes``.
-
-    Controls are built chunk by chunk as the simulator asks for them (bounded memory). Strokes
-    that break joint or velocity limits (or whose generalisation has no IK solution) hold the
-    home posture and are labelled ``INVALID``.
+) -> SimulationResult:
+    """Simulate primitive ``indices[n]`` against ball ``n``.
 
     Args:
         library: The primitive library.
-        balls: The :class:`tabletennis.launcher.BallStates` at launch.
+        balls: The N balls at launch.
         indices: Primitive index per ball (N,).
-        stimulus: The balls' hitting-plane prediction (computed when not given).
+        stimulus: The balls' hitting-plane prediction (predicted here when not given).
         generalize: Adapt the primitives to the predicted balls.
-        simulator: A :class:`tabletennis.simulator.BatchSimulator` (a new one when not given).
+        simulator: The batched simulator (a new one, closed afterwards, when not given).
+        keep_states: Also return the physics states (for recordings; memory N × T × nstate).
+        state_stride: Keep every ``state_stride``-th physics step with ``keep_states``.
         progress: Optional callback ``progress(done, total, info)``.
-    """
-    from tabletennis.launcher import predict_hitting_plane
-    from tabletennis.simulator import BatchSimulator
 
+    Returns:
+        The outcomes (and states) of the N episodes.
+    """
     if stimulus is None:
         stimulus = predict_hitting_plane(balls)
     plan = plan_strokes(library, indices, stimulus, generalize=generalize)
@@ -311,140 +63,124 @@ def play_episodes(
     own = simulator is None
     sim = BatchSimulator() if own else simulator
     try:
-        result = sim.run(
+        return sim.run(
             balls,
             lambda start, stop: controls_from_plan(plan.subset(slice(start, stop))),
+            keep_states=keep_states,
+            state_stride=state_stride,
             invalid=invalid,
             progress=progress,
         )
     finally:
         if own:
             sim.close()
-    return result.outcomes
 
 
-#: How close an outcome came to a return, best first (for the oracle's failure breakdown).
-_CLOSENESS = ("RETURNED", "OUT", "NET", "OWN_HALF", "DOUBLE_TOUCH", "TIMEOUT", "MISS",
-              "ARM_COLLISION", "INVALID")  # fmt: skip
-
-
-@dataclasses.dataclass(frozen=True)
-class OracleResult:
-    """Every primitive tried against every stimulus.
-
-    Attributes:
-        stimuli: Number of incoming balls N.
-        primitives: Library size K.
-        generalize: Whether the primitives were adapted to the balls.
-        success_rate: Fraction of balls that at least one primitive returns (the ceiling).
-        random_rate: Mean success over all (ball, primitive) pairs: the expected success of a
-            uniformly random choice of primitive.
-        failures: Outcome of the best primitive, by label, for the balls nobody returns.
-        primitive_success: (K,) success rate of each primitive over all balls.
-        labels: (N, K) outcome labels.
-        wall_time: Seconds for the whole oracle (planning and simulation).
-    """
-
-    stimuli: int
-    primitives: int
-    generalize: bool
-    success_rate: float
-    random_rate: float
-    failures: dict
-    primitive_success: np.ndarray
-    labels: np.ndarray
-    wall_time: float
-
-    def to_dict(self) -> dict:
-        """JSON-serialisable summary (without the label matrix)."""
-        return {
-            "stimuli": self.stimuli,
-            "primitives": self.primitives,
-            "generalize": self.generalize,
-            "success_rate": self.success_rate,
-            "random_rate": self.random_rate,
-            "failures": self.failures,
-            "primitive_success": [float(x) for x in self.primitive_success],
-            "wall_time": self.wall_time,
-        }
-
-
-def oracle(
+def play_episodes(
     library: PrimitiveLibrary,
-    balls,
+    balls: BallStates,
+    indices: np.ndarray,
     *,
-    generalize: bool,
-    simulator=None,
+    stimulus: Stimulus | None = None,
+    generalize: bool = True,
+    simulator: BatchSimulator | None = None,
     progress: ProgressFn | None = None,
-    stimulus=None,
-    backend=None,
-    batch_size: int = 256,
-) -> OracleResult:
-    """Try every primitive of the library against every ball (the ceiling of selection).
+) -> EpisodeOutcomes:
+    """The outcomes of ``simulate_episodes`` (same arguments, no states kept)."""
+    return simulate_episodes(
+        library,
+        balls,
+        indices,
+        stimulus=stimulus,
+        generalize=generalize,
+        simulator=simulator,
+        progress=progress,
+    ).outcomes
+
+
+def record_episodes(
+    path: str | Path,
+    library: PrimitiveLibrary,
+    balls: BallStates,
+    *,
+    policy: GatingPolicy | None = None,
+    indices: np.ndarray | None = None,
+    seed: int = 0,
+    generalize: bool = True,
+    simulator: BatchSimulator | None = None,
+    stimulus: Stimulus | None = None,
+    state_stride: int = DEFAULT_STATE_STRIDE,
+    metadata: Mapping[str, Any] | None = None,
+) -> RecordingSummary:
+    """Simulate the balls with the chosen primitives, keeping the states, and write one ``.rrd``.
 
     Args:
-        library: The primitive library (K primitives).
-        balls: N balls at launch; N * K episodes are simulated in the batched simulator.
-        generalize: Adapt each primitive to each predicted ball.
-        simulator: A :class:`tabletennis.simulator.BatchSimulator` (a new one when not given).
-        progress: Optional callback ``progress(done, total, info)`` over the N * K episodes.
-        stimulus: The balls' hitting-plane prediction (computed when not given).
-        backend: Where the episodes run, in batches of ``batch_size`` (``LocalBackend``,
-            ``tabletennis.ray_backend.RayBackend``); ``simulator`` is then unused. The outcomes
-            are the same either way.
-        batch_size: Episodes per batch with a backend.
-    """
-    from tabletennis.launcher import predict_hitting_plane
-    from tabletennis.outcomes import Outcome
+        path: The ``.rrd`` file to write.
+        library: The primitive library (``tabletennis.primitives.library.PrimitiveLibrary``).
+        balls: The launched balls (``tabletennis.stimulus.launcher.BallStates``, N rows).
+        policy: A ``GatingPolicy``: its π(·|s) is logged as the gating bars, and it picks the
+            primitives when ``indices`` is None.
+        indices: The primitive per ball (N,); None: sampled from ``policy`` with
+            ``numpy.random.default_rng(seed)``, uniformly when ``policy`` is None too.
+        seed: Seed of the primitive choice (and of the recording id).
+        generalize: Adapt each primitive to its predicted ball.
+        simulator: A ``tabletennis.physics.simulator.BatchSimulator`` (default: a new one).
+        stimulus: The balls' predicted hitting-plane crossing, if already known.
+        state_stride: Keep every ``state_stride``-th physics step.
+        metadata: Extra facts to store (e.g. the training iteration).
 
-    start = time.perf_counter()
+    Returns:
+        The summary of what was written.
+    """
     if stimulus is None:
         stimulus = predict_hitting_plane(balls)
-    n, k = len(balls), len(library)
-    rows = np.repeat(np.arange(n), k)
-    indices = np.tile(np.arange(k), n)
-    if backend is not None:
-        from tabletennis.backends import play_split
-
-        outcomes = play_split(
-            backend,
-            library,
-            balls.subset(rows),
-            indices,
-            stimulus=stimulus.subset(rows),
-            generalize=generalize,
-            batch_size=batch_size,
-            progress=progress,
+    n = len(balls.position)
+    k = len(library)
+    if policy is not None:
+        policy.check_library(library)
+        probabilities = np.asarray(policy.probabilities(stimulus), dtype=np.float64)
+    else:
+        probabilities = np.full((n, k), 1.0 / k)
+    if indices is None:
+        rng = np.random.default_rng(seed)
+        chosen = (
+            policy.sample(stimulus, rng)
+            if policy is not None
+            else sample_categorical(probabilities, rng)
         )
     else:
-        outcomes = play_episodes(
-            library,
-            balls.subset(rows),
-            indices,
-            stimulus=stimulus.subset(rows),
-            generalize=generalize,
-            simulator=simulator,
-            progress=progress,
-        )
-    labels = outcomes.label.reshape(n, k)
-    returned = labels == Outcome.RETURNED
-    rank = np.empty(len(Outcome), dtype=int)
-    for r, name in enumerate(_CLOSENESS):
-        rank[Outcome[name]] = r
-    dist = np.nan_to_num(outcomes.min_paddle_distance.reshape(n, k), nan=np.inf)
-    score = rank[labels] * 10.0 + np.minimum(dist, 1.0)
-    best = labels[np.arange(n), score.argmin(axis=1)]
-    failed = ~returned.any(axis=1)
-    values, counts = np.unique(best[failed], return_counts=True)
-    failures = {Outcome(v).name: int(c) for v, c in zip(values, counts, strict=True)}
-    return OracleResult(
-        stimuli=n,
-        primitives=k,
+        chosen = np.asarray(indices, dtype=np.int64).reshape(-1)
+        if chosen.shape != (n,) or np.any((chosen < 0) | (chosen >= k)):
+            raise UsageError(f"indices must be {n} primitive indices in [0, {k})")
+    if simulator is None:
+        simulator = BatchSimulator()
+    result = simulate_episodes(
+        library,
+        balls,
+        chosen,
+        stimulus=stimulus,
         generalize=generalize,
-        success_rate=float(returned.any(axis=1).mean()) if n else 0.0,
-        random_rate=float(returned.mean()) if n else 0.0,
-        failures=failures,
-        primitive_success=returned.mean(axis=0) if n else np.zeros(k),
-        labels=labels,
-        wall_time=time.perf_counter() - start,
+        simulator=simulator,
+        keep_states=True,
+        state_stride=state_stride,
+    )
+    return write_recording(
+        path,
+        simulator.model,
+        result.states,
+        result.times,
+        result.outcomes,
+        probabilities=probabilities,
+        primitives=chosen,
+        primitive_names=[library[i].name for i in range(k)],
+        seed=seed,
+        metadata={
+            **(metadata or {}),
+            "policy": getattr(policy, "name", "") if policy is not None else "uniform",
+            "library_fingerprint": library.fingerprint,
+            "primitives": k,
+            "seed": seed,
+            "generalize": generalize,
+            "state_stride": state_stride,
+        },
     )

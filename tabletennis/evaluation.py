@@ -9,19 +9,20 @@ its serves and its primitive choices from ``numpy.random.default_rng([s, b])`` (
 
 from __future__ import annotations
 
-import dataclasses
-import functools
 import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from tabletennis.backends import EpisodeBatch, LocalBackend
-from tabletennis.gating import GatingPolicy
+from tabletennis.backends import Backend, EpisodeBatch, LocalBackend
+from tabletennis.errors import UsageError
+from tabletennis.physics.outcomes import EpisodeOutcomes
+from tabletennis.policy.gating import GatingPolicy
+from tabletennis.primitives.library import PrimitiveLibrary, default_library
+from tabletennis.stimulus.source import BallSource
 
 DEFAULT_BATCH_SIZE = 250
 #: Batches handed to the backend at a time (progress is reported after each round), unless the
@@ -41,75 +42,6 @@ def wilson_interval(successes: int, trials: int, z: float = Z95) -> tuple[float,
     centre = (p + z * z / (2 * trials)) / denom
     half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denom
     return (max(0.0, centre - half), min(1.0, centre + half))
-
-
-# ---------------------------------------------------------------------------------------------
-# Where the balls come from
-# ---------------------------------------------------------------------------------------------
-
-
-@functools.lru_cache(maxsize=4)
-def _load_balls(path: str) -> Any:
-    from tabletennis.launcher import load_ball_states
-
-    return load_ball_states(path)
-
-
-def take_rows(batch: Any, index: np.ndarray) -> Any:
-    """Rows ``index`` of a dataclass of per-episode arrays (``BallStates``, ``Stimulus``)."""
-    values = {}
-    for f in dataclasses.fields(batch):
-        value = getattr(batch, f.name)
-        values[f.name] = value[index] if isinstance(value, np.ndarray) and value.ndim else value
-    return type(batch)(**values)
-
-
-@dataclass(frozen=True)
-class BallSource:
-    """The incoming balls: a launcher preset, or ball states from a file used in file order.
-
-    Attributes:
-        launcher: name of a ``tabletennis.launcher.PRESETS`` entry (ignored with ``balls_file``).
-        balls_file: JSON file of ball states (format of ``shared/data/ball-states``); episodes
-            beyond its length wrap around to its start.
-    """
-
-    launcher: str = "default"
-    balls_file: str | None = None
-
-    def describe(self) -> str:
-        """A short label: 'launcher:NAME' or 'balls:FILE'."""
-        return f"balls:{self.balls_file}" if self.balls_file else f"launcher:{self.launcher}"
-
-    def check(self) -> None:
-        """Raise ValueError for an unknown preset or an unreadable balls file."""
-        if self.balls_file:
-            if not Path(self.balls_file).is_file():
-                raise ValueError(f"balls file {self.balls_file} does not exist")
-            _load_balls(str(self.balls_file))
-        else:
-            from tabletennis.launcher import PRESETS
-
-            if self.launcher not in PRESETS:
-                raise ValueError(
-                    f"unknown launcher preset {self.launcher!r}; known: {', '.join(PRESETS)}"
-                )
-
-    def draw(self, start: int, n: int, rng: np.random.Generator) -> Any:
-        """``n`` balls: launched from ``rng``, or file rows start … start + n − 1 (wrapping)."""
-        if self.balls_file:
-            balls = _load_balls(str(self.balls_file))
-            total = len(balls.position)
-            return take_rows(balls, (start + np.arange(n)) % total)
-        from tabletennis.launcher import launch_balls
-
-        return launch_balls(self.launcher, n, rng)
-
-    def predict(self, balls: Any) -> Any:
-        """The predicted hitting-plane crossing (``Stimulus``) of the balls."""
-        from tabletennis.launcher import predict_hitting_plane
-
-        return predict_hitting_plane(balls)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -140,14 +72,14 @@ class PlayedEpisodes:
     seconds: float
 
 
-def _outcome_counts(outcomes: Any) -> dict[str, int]:
+def _outcome_counts(outcomes: EpisodeOutcomes) -> dict[str, int]:
     counts = outcomes.counts()
     return {getattr(k, "name", str(k)): int(v) for k, v in counts.items()}
 
 
 def play_policy(
     policy: GatingPolicy,
-    library: Any,
+    library: PrimitiveLibrary,
     *,
     episodes: int,
     source: BallSource,
@@ -156,7 +88,7 @@ def play_policy(
     batch_size: int = DEFAULT_BATCH_SIZE,
     generalize: bool = True,
     greedy: bool = False,
-    backend: Any = None,
+    backend: Backend | None = None,
     progress: Progress | None = None,
 ) -> PlayedEpisodes:
     """Play ``episodes`` episodes: batch b draws from ``default_rng([*seed_key, b])``.
@@ -178,7 +110,7 @@ def play_policy(
         The concatenated ``PlayedEpisodes``.
     """
     if episodes <= 0 or batch_size <= 0:
-        raise ValueError(f"episodes and batch size must be positive, got {episodes}, {batch_size}")
+        raise UsageError(f"episodes and batch size must be positive, got {episodes}, {batch_size}")
     backend = backend or LocalBackend()
     sizes = [min(batch_size, episodes - b0) for b0 in range(0, episodes, batch_size)]
     phis, actions, logps, rewards, labels = [], [], [], [], []
@@ -191,8 +123,8 @@ def play_policy(
         jobs = []
         for b in range(r0, min(r0 + per_round, len(sizes))):
             rng = np.random.default_rng([*seed_key, b])
-            balls = source.draw(start + b * batch_size, sizes[b], rng)
-            stimulus = source.predict(balls)
+            incoming = source.draw(start + b * batch_size, sizes[b], rng)
+            balls, stimulus = incoming.balls, incoming.stimulus
             logp = policy.log_probabilities(stimulus)
             a = np.argmax(logp, axis=1) if greedy else policy.sample(stimulus, rng)
             phis.append(policy.phi(stimulus))
@@ -305,13 +237,13 @@ def evaluate(
     policy: GatingPolicy,
     *,
     episodes: int,
-    library: Any = None,
+    library: PrimitiveLibrary | None = None,
     source: BallSource | None = None,
     seed: int = 0,
     generalize: bool = True,
     greedy: bool = False,
     batch_size: int = DEFAULT_BATCH_SIZE,
-    backend: Any = None,
+    backend: Backend | None = None,
     progress: Progress | None = None,
 ) -> EvaluationResult:
     """The success rate of ``policy`` over ``episodes`` headless episodes.
@@ -319,8 +251,8 @@ def evaluate(
     Args:
         policy: the gating policy.
         episodes: number of episodes (> 0).
-        library: the primitive library (default ``tabletennis.library.default_library()``);
-            the policy must belong to it.
+        library: the primitive library (default: the packaged one); the policy must belong
+            to it.
         source: where the balls come from (default: the default launcher preset).
         seed: batch b draws from ``numpy.random.default_rng([seed, b])``.
         generalize: adapt the chosen primitive to the predicted ball.
@@ -333,10 +265,8 @@ def evaluate(
         The ``EvaluationResult``.
     """
     if episodes <= 0:
-        raise ValueError(f"episodes must be a positive integer, got {episodes}")
+        raise UsageError(f"episodes must be a positive integer, got {episodes}")
     if library is None:
-        from tabletennis.library import default_library
-
         library = default_library()
     policy.check_library(library)
     source = source or BallSource()

@@ -27,7 +27,11 @@ from typing import Any
 import numpy as np
 
 from tabletennis.backends import EpisodeBatch, Progress
+from tabletennis.episodes import play_episodes
 from tabletennis.errors import UsageError
+from tabletennis.physics.outcomes import EpisodeOutcomes
+from tabletennis.physics.simulator import BatchSimulator
+from tabletennis.primitives.library import PrimitiveLibrary
 
 #: The message when ray cannot be imported.
 RAY_MISSING = (
@@ -38,7 +42,7 @@ RAY_MISSING = (
 CONNECT_TIMEOUT = 5.0
 
 # One simulator per worker process and thread count, reused by every task the worker runs.
-_WORKER_SIMULATORS: dict[int, Any] = {}
+_WORKER_SIMULATORS: dict[int, BatchSimulator] = {}
 
 
 def import_ray() -> Any:
@@ -88,17 +92,17 @@ def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
         ) from None
 
 
-def worker_simulator(threads: int) -> Any:
+def worker_simulator(threads: int) -> BatchSimulator:
     """This process's ``BatchSimulator`` with ``threads`` threads (built on first use)."""
     sim = _WORKER_SIMULATORS.get(threads)
     if sim is None:
-        from tabletennis.simulator import BatchSimulator
-
         sim = _WORKER_SIMULATORS[threads] = BatchSimulator(nthread=threads)
     return sim
 
 
-def play_batch(library: Any, batch: EpisodeBatch, generalize: bool, threads: int) -> Any:
+def play_batch(
+    library: PrimitiveLibrary, batch: EpisodeBatch, generalize: bool, threads: int
+) -> EpisodeOutcomes:
     """Play one batch on this process's simulator; the body of a Ray task.
 
     Args:
@@ -110,8 +114,6 @@ def play_batch(library: Any, batch: EpisodeBatch, generalize: bool, threads: int
     Returns:
         The batch's ``EpisodeOutcomes``.
     """
-    from tabletennis.episodes import play_episodes
-
     return play_episodes(
         library,
         batch.balls,
@@ -213,7 +215,7 @@ class RayBackend:
         """How many batches to hand over at once to keep every CPU busy (two per task slot)."""
         return max(1, 2 * math.ceil(self.cluster_cpus() / self.threads_per_task))
 
-    def _library_ref(self, library: Any) -> Any:
+    def _library_ref(self, library: PrimitiveLibrary) -> Any:
         key = getattr(library, "fingerprint", None) or str(id(library))
         ref = self._libraries.get(key)
         if ref is None:
@@ -222,18 +224,16 @@ class RayBackend:
 
     def play_batches(
         self,
-        library: Any,
+        library: PrimitiveLibrary,
         batches: Sequence[EpisodeBatch],
         *,
         generalize: bool = True,
         progress: Progress | None = None,
-    ) -> list[Any]:
+    ) -> list[EpisodeOutcomes]:
         """Simulate every batch on the cluster; returns one ``EpisodeOutcomes`` per batch, in order.
 
         ``progress(done, len(batches), {})`` is called as batches complete (in any order).
         """
-        from tabletennis.outcomes import EpisodeOutcomes
-
         ray = self.connect()
         lib = self._library_ref(library)
         owner: list[int] = []

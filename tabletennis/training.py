@@ -2,7 +2,7 @@
 
 Each iteration plays ``episodes_per_iteration`` episodes with the current gating (batch b of
 iteration k of a run with seed s draws from ``default_rng([s, k, b])``), turns returns into
-rewards (1 for a return), and applies ``tabletennis.gating.reps_gating_update``. Optionally
+rewards (1 for a return), and applies ``tabletennis.policy.gating.reps_gating_update``. Optionally
 (the remedies for premature convergence) the entropy of the gating may fall by at most
 ``entropy_loss`` nats per update, and the samples of the last ``reuse`` iterations are re-used
 with (truncated) importance weights π_current(a | s) / π_behaviour(a | s).
@@ -27,15 +27,22 @@ from typing import Any
 
 import numpy as np
 
-from tabletennis.evaluation import DEFAULT_BATCH_SIZE, BallSource, play_policy, wilson_interval
-from tabletennis.gating import (
+from tabletennis.backends import Backend
+from tabletennis.config import option
+from tabletennis.episodes import record_episodes
+from tabletennis.errors import UsageError
+from tabletennis.evaluation import DEFAULT_BATCH_SIZE, play_policy, wilson_interval
+from tabletennis.io.files import atomic_write_text, remove_stale_temporaries
+from tabletennis.io.plots import learning_curve
+from tabletennis.policy.gating import (
     DEFAULT_TEMPERATURE,
     GatingPolicy,
-    atomic_write_text,
     initial_policy,
     log_softmax,
     reps_gating_update,
 )
+from tabletennis.primitives.library import PrimitiveLibrary, default_library, load_library
+from tabletennis.stimulus.source import BallSource
 
 CHECKPOINT_VERSION = 1
 #: Importance weights of re-used samples are truncated at this multiple of their mean.
@@ -73,40 +80,79 @@ class TrainingConfig:
         resume: continue the run found in ``out``.
     """
 
-    init: str = "distance"
-    iterations: int = 30
-    episodes_per_iteration: int = 400
-    epsilon: float = 0.5
+    init: str = field(
+        default="distance",
+        metadata=option("initial gating: uniform, distance or a policy file", metavar="NAME"),
+    )
+    iterations: int = field(default=30, metadata=option("REPS iterations", check="positive"))
+    episodes_per_iteration: int = field(
+        default=400, metadata=option("episodes per iteration", check="positive")
+    )
+    epsilon: float = field(default=0.5, metadata=option("KL bound (> 0)", check="positive"))
     out: str | None = None
     seed: int = 0
-    temperature: float = DEFAULT_TEMPERATURE
+    temperature: float = field(
+        default=DEFAULT_TEMPERATURE,
+        metadata=option("temperature T (m^2) of the distance prior", check="positive"),
+    )
     launcher: str = "default"
     balls_file: str | None = None
     library_file: str | None = None
-    l2: float = 1e-3
-    entropy_loss: float | None = None
-    reuse: int = 0
-    null_correction: bool = False
-    batch_size: int = DEFAULT_BATCH_SIZE
+    l2: float = field(
+        default=1e-3, metadata=option("L2 of the logistic regression", check="non-negative")
+    )
+    entropy_loss: float | None = field(
+        default=None,
+        metadata=option(
+            "remedy: the gating's mean entropy may fall by at most NATS per update",
+            check="non-negative",
+            metavar="NATS",
+            kind=float,
+        ),
+    )
+    reuse: int = field(
+        default=0,
+        metadata=option(
+            "remedy: re-use the samples of the K previous iterations (importance weights)",
+            check="non-negative",
+            metavar="K",
+        ),
+    )
+    null_correction: bool = field(
+        default=False,
+        metadata=option(
+            "remedy: subtract the fit to the unweighted samples (cancels its sampling noise)"
+        ),
+    )
+    batch_size: int = field(
+        default=DEFAULT_BATCH_SIZE, metadata=option("episodes per batch", check="positive")
+    )
     generalize: bool = True
-    record_every: int = 0
+    record_every: int = field(
+        default=0,
+        metadata=option(
+            "record a few episodes into DIR/recordings every K iterations (0: never)",
+            check="non-negative",
+            metavar="K",
+        ),
+    )
     record_episodes: int = 4
     resume: bool = False
 
     def __post_init__(self) -> None:
         if not (self.epsilon > 0 and np.isfinite(self.epsilon)):
-            raise ValueError(f"epsilon must be a positive finite number, got {self.epsilon}")
+            raise UsageError(f"epsilon must be a positive finite number, got {self.epsilon}")
         for name in ("iterations", "episodes_per_iteration", "batch_size", "record_episodes"):
             if int(getattr(self, name)) <= 0:
-                raise ValueError(f"{name} must be a positive integer, got {getattr(self, name)}")
+                raise UsageError(f"{name} must be a positive integer, got {getattr(self, name)}")
         if self.reuse < 0 or self.record_every < 0:
-            raise ValueError("reuse and record_every must be >= 0")
+            raise UsageError("reuse and record_every must be >= 0")
         if self.entropy_loss is not None and not self.entropy_loss >= 0:
-            raise ValueError(f"entropy_loss must be >= 0, got {self.entropy_loss}")
+            raise UsageError(f"entropy_loss must be >= 0, got {self.entropy_loss}")
         if not (self.temperature > 0 and np.isfinite(self.temperature)):
-            raise ValueError(f"temperature must be positive and finite, got {self.temperature}")
+            raise UsageError(f"temperature must be positive and finite, got {self.temperature}")
         if self.l2 < 0:
-            raise ValueError(f"l2 must be >= 0, got {self.l2}")
+            raise UsageError(f"l2 must be >= 0, got {self.l2}")
 
     @property
     def method(self) -> str:
@@ -154,13 +200,9 @@ class _State:
     buffer: list[dict[str, np.ndarray]]
 
 
-def _load_library(config: TrainingConfig) -> Any:
+def _load_library(config: TrainingConfig) -> PrimitiveLibrary:
     if config.library_file:
-        from tabletennis.library import load_library
-
         return load_library(config.library_file)
-    from tabletennis.library import default_library
-
     return default_library()
 
 
@@ -203,17 +245,17 @@ def _read_checkpoint(out: Path, config: TrainingConfig) -> _State:
     try:
         doc = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError):
-        raise ValueError(f"checkpoint {path} is truncated or not JSON") from None
+        raise UsageError(f"checkpoint {path} is truncated or not JSON") from None
     if not isinstance(doc, dict) or doc.get("format") != "tabletennis-training-checkpoint":
-        raise ValueError(f"{path} is not a training checkpoint")
+        raise UsageError(f"{path} is not a training checkpoint")
     if doc.get("version") != CHECKPOINT_VERSION:
-        raise ValueError(f"checkpoint {path} has version {doc.get('version')!r}")
+        raise UsageError(f"checkpoint {path} has version {doc.get('version')!r}")
     try:
         saved = dict(doc["config"])
         current = json.loads(json.dumps(config.identity()))
         diff = sorted(k for k in set(saved) | set(current) if saved.get(k) != current.get(k))
         if diff:
-            raise ValueError(f"cannot resume {out}: the run used different {', '.join(diff)}")
+            raise UsageError(f"cannot resume {out}: the run used different {', '.join(diff)}")
         return _State(
             iteration=int(doc["iteration"]),
             policy=GatingPolicy.from_dict(doc["policy"], source=str(path)),
@@ -222,25 +264,24 @@ def _read_checkpoint(out: Path, config: TrainingConfig) -> _State:
             buffer=_buffer_from_json(doc["buffer"]),
         )
     except (KeyError, TypeError, AttributeError) as exc:
-        raise ValueError(f"checkpoint {path} is malformed: missing or bad field {exc}") from None
+        raise UsageError(f"checkpoint {path} is malformed: missing or bad field {exc}") from None
 
 
 def _remove_stale_temporaries(out: Path) -> None:
-    """Delete the ``.NAME.*.tmp`` files that a killed run left before their rename."""
-    for folder in (out, out / "checkpoints"):
-        for stale in folder.glob(".*.tmp"):
-            stale.unlink(missing_ok=True)
+    """Delete the temporary files that a killed run left before their rename."""
+    for folder in (out, out / "checkpoints", out / "recordings"):
+        remove_stale_temporaries(folder)
 
 
 def _make_out_folder(out: Path) -> None:
     """Create the output folder (and its parents); ValueError when a file is in the way."""
     if out.exists() and not out.is_dir():
-        raise ValueError(f"output folder {out} is a file")
+        raise UsageError(f"output folder {out} is a file")
     try:
         (out / "checkpoints").mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError):
         blocking = next((p for p in out.parents if p.exists() and not p.is_dir()), out)
-        raise ValueError(f"cannot create output folder {out}: {blocking} is a file") from None
+        raise UsageError(f"cannot create output folder {out}: {blocking} is a file") from None
 
 
 def _update_data(
@@ -260,16 +301,22 @@ def _update_data(
     return phi, actions, reward, ratio / ratio.sum()
 
 
-def _record(config: TrainingConfig, library: Any, policy: GatingPolicy, iteration: int) -> None:
-    from tabletennis.recording import record_episodes
-
+def _record(
+    config: TrainingConfig, library: PrimitiveLibrary, policy: GatingPolicy, iteration: int
+) -> None:
     source = BallSource(config.launcher, config.balls_file)
     rng = np.random.default_rng([config.seed, iteration, 1_000_003])
-    balls = source.draw(iteration * config.record_episodes, config.record_episodes, rng)
+    incoming = source.draw(iteration * config.record_episodes, config.record_episodes, rng)
     path = Path(config.out) / "recordings" / f"iteration_{iteration:04d}.rrd"
     path.parent.mkdir(parents=True, exist_ok=True)
     record_episodes(
-        path, library, balls, policy=policy, seed=config.seed, generalize=config.generalize
+        path,
+        library,
+        incoming.balls,
+        stimulus=incoming.stimulus,
+        policy=policy,
+        seed=config.seed,
+        generalize=config.generalize,
     )
 
 
@@ -277,9 +324,9 @@ def train(
     config: TrainingConfig,
     progress: Progress | None = None,
     *,
-    library: Any = None,
-    backend: Any = None,
-    source: Any = None,
+    library: PrimitiveLibrary | None = None,
+    backend: Backend | None = None,
+    source: BallSource | None = None,
 ) -> TrainingResult:
     """Train the gating network by REPS as ``config`` says.
 
@@ -300,7 +347,7 @@ def train(
     if out is not None:
         _make_out_folder(out)  # before any work: a bad --out is found at once
     if out is not None and (out / "checkpoint.json").exists() and not config.resume:
-        raise ValueError(f"{out} already holds a training run: pass --resume or another --out")
+        raise UsageError(f"{out} already holds a training run: pass --resume or another --out")
     if out is not None and config.resume:
         _remove_stale_temporaries(out)
     if out is not None and config.resume and (out / "checkpoint.json").exists():
@@ -384,8 +431,6 @@ def train(
     if out is not None:
         final = replace(state.policy, name=f"trained({state.initial.name}, {config.method})")
         final.save(out / "policy.json")
-        from tabletennis.plots import learning_curve
-
         learning_curve(state.metrics, out / "learning_curve.png", title=f"{config.method} REPS")
         state.policy = final
     return TrainingResult(state.policy, state.initial, tuple(state.metrics), config.out)

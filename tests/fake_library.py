@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from tabletennis.constants import HITTING_PLANE_X, HITTING_REGION_Y, HITTING_REGION_Z
+from tabletennis.physics.constants import HITTING_PLANE_X, HITTING_REGION_Y, HITTING_REGION_Z
 
 
 class FakeLibrary:

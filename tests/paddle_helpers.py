@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tabletennis.constants import BALL_RADIUS, EPISODE_STEPS, TIMESTEP
+from tabletennis.physics.constants import BALL_RADIUS, EPISODE_STEPS, TIMESTEP
 
 BLADE_HALF_THICKNESS = 0.005
 #: paddle_scene.xml's translation servo: kp 20000, kv 300 (the lead for a constant velocity).

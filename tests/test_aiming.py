@@ -1,6 +1,6 @@
 import numpy as np
 
-from tabletennis.aiming import (
+from tabletennis.primitives.aiming import (
     DRAG,
     LANDING_Z,
     aim_return,

@@ -3,9 +3,9 @@ import mujoco.rollout
 import numpy as np
 import pytest
 
-from tabletennis import arm
-from tabletennis.kinematics import paddle_pose
-from tabletennis.scene import home_state, load_model
+from tabletennis.physics import arm
+from tabletennis.physics.scene import home_state, load_model
+from tabletennis.primitives.kinematics import paddle_pose
 
 
 @pytest.fixture(scope="module")

@@ -28,10 +28,9 @@ import pytest
 _FORK_SERVER = r"""
 import json, os, signal, sys, tempfile, time, traceback
 import tabletennis.cli as cli
-import tabletennis.evaluation, tabletennis.gating, tabletennis.library, tabletennis.training
-import tabletennis.recording, tabletennis.episode_plot, tabletennis.plots
-for module in cli.COMMAND_MODULES:
-    __import__("tabletennis.commands." + module)
+import tabletennis.evaluation, tabletennis.policy.gating, tabletennis.primitives.library
+import tabletennis.training
+import tabletennis.io.recording, tabletennis.io.episode_plot, tabletennis.io.plots
 import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot
@@ -129,8 +128,8 @@ class ForkedCli:
 
 def _policy_files(root: Path) -> None:
     """Policy files: good, truncated, empty, binary, wrong version, of another library."""
-    from tabletennis.gating import initial_policy
-    from tabletennis.library import default_library
+    from tabletennis.policy.gating import initial_policy
+    from tabletennis.primitives.library import default_library
 
     policy = initial_policy("uniform", default_library())
     policy.save(root / "policy.json")
@@ -148,7 +147,7 @@ def _policy_files(root: Path) -> None:
 
 def _library_files(root: Path) -> None:
     """Library files: truncated, wrong version, a smaller (other) library, bad entries."""
-    from tabletennis.library import DEFAULT_LIBRARY_PATH
+    from tabletennis.primitives.library import DEFAULT_LIBRARY_PATH
 
     text = DEFAULT_LIBRARY_PATH.read_text()
     (root / "lib_truncated.json").write_text(text[: len(text) // 2])
@@ -409,10 +408,10 @@ def test_bad_input_is_one_line_and_exit_code_2(cli, argv, pattern):
 
 
 def test_table_covers_every_command():
-    from tabletennis.cli import COMMAND_MODULES
+    from tabletennis.cli import COMMANDS
 
     used = {case[1][0] for case in CASES}
-    assert set(COMMAND_MODULES) <= used
+    assert {module.NAME for module in COMMANDS} <= used
     assert len({case[0] for case in CASES}) == len(CASES)
 
 

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from mujoco import rollout
 
-from tabletennis import scene
-from tabletennis.constants import BALL_MASS, BALL_RADIUS, TABLE_HEIGHT
-from tabletennis.launcher import BallStates, initial_ball_states
+from tabletennis.physics import scene
+from tabletennis.physics.balls import BallStates, initial_ball_states
+from tabletennis.physics.constants import BALL_MASS, BALL_RADIUS, TABLE_HEIGHT
 
 RHO = 1.225
 AREA = np.pi * BALL_RADIUS**2

@@ -21,9 +21,9 @@ import pytest
 
 from tabletennis.backends import LocalBackend
 from tabletennis.evaluation import BallSource, evaluate
-from tabletennis.gating import initial_policy
-from tabletennis.library import default_library
-from tabletennis.simulator import BatchSimulator
+from tabletennis.physics.simulator import BatchSimulator
+from tabletennis.policy.gating import initial_policy
+from tabletennis.primitives.library import default_library
 from tabletennis.training import TrainingConfig, strip_timings, train
 
 

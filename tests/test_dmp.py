@@ -3,9 +3,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tabletennis.arm import HOME_QPOS, JOINT_LIMITS
-from tabletennis.dmp import StrikingDMP, quintic
-from tabletennis.library import stroke_check
+from tabletennis.physics.arm import HOME_QPOS, JOINT_LIMITS
+from tabletennis.primitives.dmp import StrikingDMP, quintic
+from tabletennis.primitives.library import stroke_check
 
 DT = 1e-3
 

@@ -6,8 +6,11 @@ import numpy as np
 from absl.testing import absltest
 from dm_env import test_utils
 
-from tabletennis import aiming, env, launcher, scene
-from tabletennis.outcomes import Outcome
+from tabletennis import env
+from tabletennis.physics import scene
+from tabletennis.physics.outcomes import Outcome
+from tabletennis.primitives import aiming
+from tabletennis.stimulus import prediction
 
 
 class TableTennisEnvironmentTest(test_utils.EnvironmentTestMixin, absltest.TestCase):
@@ -47,7 +50,7 @@ def test_a_return_earns_reward_one_at_the_landing():
     e = env.make_environment(seed=5, control_timestep=0.001, scene_name="paddle_scene")
     ts = e.reset()
     ball = e.task.ball
-    stim = launcher.predict_hitting_plane(ball)
+    stim = prediction.predict_hitting_plane(ball)
     aim = aiming.aim_return(stim.position, stim.velocity)
     ctrl = stroke_controls(scene.home_ctrl(e.physics.model.ptr), stim.position, stim.time,
                            aim.normal, aim.paddle_velocity)[0]  # fmt: skip

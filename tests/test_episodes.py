@@ -5,21 +5,23 @@ import sys
 import numpy as np
 import pytest
 
-from tabletennis.arm import HOME_QPOS, joint_dof_indices, joint_qpos_indices
-from tabletennis.constants import EPISODE_STEPS, TIMESTEP
-from tabletennis.episodes import (
+from tabletennis.episodes import play_episodes
+from tabletennis.oracle import oracle
+from tabletennis.physics.arm import HOME_QPOS, joint_dof_indices, joint_qpos_indices
+from tabletennis.physics.balls import Stimulus
+from tabletennis.physics.constants import EPISODE_STEPS, TIMESTEP
+from tabletennis.physics.outcomes import Outcome
+from tabletennis.physics.simulator import BatchSimulator
+from tabletennis.primitives.kinematics import paddle_pose
+from tabletennis.primitives.library import default_library
+from tabletennis.primitives.strokes import (
     GENERALIZATION_RADIUS,
     build_controls,
     generalize_strokes,
-    oracle,
     plan_strokes,
-    play_episodes,
 )
-from tabletennis.kinematics import paddle_pose
-from tabletennis.launcher import Stimulus, launch_balls, predict_hitting_plane
-from tabletennis.library import default_library
-from tabletennis.outcomes import Outcome
-from tabletennis.simulator import BatchSimulator
+from tabletennis.stimulus.launcher import launch_balls
+from tabletennis.stimulus.prediction import predict_hitting_plane
 
 
 @pytest.fixture(scope="module")
@@ -160,7 +162,7 @@ def test_infeasible_strokes_are_labelled_invalid(lib, pool, sim):
 def test_oracle_bounds_random_choice(lib, pool, sim):
     balls, stim = pool
     sel = np.arange(2)
-    res = oracle(lib, balls.subset(sel), generalize=True, simulator=sim, stimulus=stim.subset(sel))
+    res = oracle(lib, balls.subset(sel), generalize=True, stimulus=stim.subset(sel))
     assert res.labels.shape == (2, len(lib))
     returned = res.labels == Outcome.RETURNED
     assert res.success_rate == pytest.approx(returned.any(axis=1).mean())

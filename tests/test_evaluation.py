@@ -18,9 +18,9 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from fake_library import FakeLibrary  # noqa: E402
 
-from tabletennis.constants import HITTING_PLANE_X, HITTING_REGION_Y, HITTING_REGION_Z  # noqa: E402
-from tabletennis.evaluation import evaluate, take_rows, wilson_interval  # noqa: E402
-from tabletennis.gating import initial_policy  # noqa: E402
+from tabletennis.evaluation import evaluate, wilson_interval  # noqa: E402
+from tabletennis.physics.constants import HITTING_PLANE_X, HITTING_REGION_Y, HITTING_REGION_Z  # noqa: E402
+from tabletennis.policy.gating import initial_policy  # noqa: E402
 
 
 def test_wilson_interval_known_values():
@@ -42,12 +42,11 @@ def test_evaluate_matches_expected_success_and_is_deterministic():
         "episodes_per_second": 0,
     }
     # the expected success of the policy over the same balls, computed exactly
-    rng_balls = [FakeSource().draw(0, 256, np.random.default_rng([3, b])) for b in range(12)]
+    rng_balls = [FakeSource().draw(0, 256, np.random.default_rng([3, b])).balls for b in range(12)]
     pos = np.concatenate([b.position for b in rng_balls])[:3000]
-    stim = take_rows(rng_balls[0], np.arange(256))  # shape donor
     expected = np.mean(
         np.sum(
-            pol.probabilities(type(stim)(pos, pos * 0 + [5, 0, 0], np.ones(3000, bool), pos[:, 0]))
+            pol.probabilities(FakeBalls(pos, pos * 0 + [5, 0, 0], np.ones(3000, bool), pos[:, 0]))
             * success_probability(lib, pos),
             axis=1,
         )
@@ -107,10 +106,14 @@ class FakeSource:
             ]
         )
         vel = rng.normal([5.0, 0.0, 0.0], 1.0, (n, 3))
-        return FakeBalls(pos, vel, np.ones(n, bool), rng.random(n))
+        balls = FakeBalls(pos, vel, np.ones(n, bool), rng.random(n))
+        return FakeIncoming(balls, balls)  # the fake balls are their own stimulus
 
-    def predict(self, balls):
-        return balls
+
+@dataclass(frozen=True)
+class FakeIncoming:
+    balls: FakeBalls
+    stimulus: FakeBalls
 
 
 def success_probability(library, position):

@@ -3,8 +3,8 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from tabletennis.constants import HITTING_PLANE_X, HITTING_REGION_Y, HITTING_REGION_Z
-from tabletennis.features import StimulusFeatures
+from tabletennis.physics.constants import HITTING_PLANE_X, HITTING_REGION_Y, HITTING_REGION_Z
+from tabletennis.policy.features import StimulusFeatures
 
 
 @dataclass(frozen=True)

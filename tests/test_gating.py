@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from fake_library import FakeLibrary
 
-from tabletennis.constants import HITTING_PLANE_X, HITTING_REGION_Y, HITTING_REGION_Z
-from tabletennis.features import StimulusFeatures
-from tabletennis.gating import (
+from tabletennis.physics.constants import HITTING_PLANE_X, HITTING_REGION_Y, HITTING_REGION_Z
+from tabletennis.policy.features import StimulusFeatures
+from tabletennis.policy.gating import (
     GatingPolicy,
     bounded_step,
     fit_weighted_logistic,

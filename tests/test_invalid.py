@@ -18,10 +18,12 @@ import sys
 import numpy as np
 import pytest
 
-from tabletennis import launcher, scene
-from tabletennis.constants import EPISODE_STEPS
-from tabletennis.outcomes import Outcome
-from tabletennis.simulator import BatchSimulator, capture_mujoco_warnings
+from tabletennis.physics import scene
+from tabletennis.physics.balls import BallStates
+from tabletennis.physics.constants import EPISODE_STEPS
+from tabletennis.physics.outcomes import Outcome
+from tabletennis.physics.simulator import BatchSimulator, capture_mujoco_warnings
+from tabletennis.stimulus import launcher, prediction, rally
 
 #: Row i of the batch gets the i-th disturbance (None: a normal serve).
 DISTURBANCES = [
@@ -38,7 +40,7 @@ DISTURBANCES = [
 WILD = np.array([d is not None for d in DISTURBANCES])
 
 
-def disturbed_balls(seed: int = 9) -> tuple[launcher.BallStates, launcher.BallStates]:
+def disturbed_balls(seed: int = 9) -> tuple[BallStates, BallStates]:
     """(normal serves, the same serves with ``DISTURBANCES`` applied)."""
     balls = launcher.launch_balls("default", len(DISTURBANCES), seed)
     arrays = {"position": balls.position.copy(), "velocity": balls.velocity.copy(),
@@ -51,7 +53,7 @@ def disturbed_balls(seed: int = 9) -> tuple[launcher.BallStates, launcher.BallSt
             arrays[name][i] *= value  # scale the serve's own velocity
         else:
             arrays[name][i] = value
-    return balls, launcher.BallStates(**arrays)
+    return balls, BallStates(**arrays)
 
 
 @pytest.fixture(scope="module")
@@ -101,7 +103,7 @@ def test_mujoco_warnings_are_returned_not_printed(runs, capfd, tmp_path, monkeyp
     with BatchSimulator(nthread=2, chunk_size=4) as sim:
         ctrl = np.tile(scene.home_ctrl(sim.model), (1, 200, 1))
         result = sim.run(wild, ctrl)
-    stimulus = launcher.predict_hitting_plane(wild)  # the ball-only prediction warns too
+    stimulus = prediction.predict_hitting_plane(wild)  # the ball-only prediction warns too
     assert not np.any(stimulus.valid[WILD] & ~np.isfinite(stimulus.time[WILD]))
     captured = capfd.readouterr()
     assert captured.out == "" and captured.err == "", captured.err[:300]
@@ -132,7 +134,7 @@ def test_warning_handler_is_restored():
 
 def test_cli_counts_absurd_balls_as_invalid(tmp_path):
     """evaluate and train on a ball file with three absurd balls: exit 0, one JSON object."""
-    rows = json.loads(launcher.RALLY_DATA.read_text())[:4]  # real rally balls, --balls format
+    rows = json.loads(rally.RALLY_DATA.read_text())[:4]  # real rally balls, --balls format
     rows[1] = dict(rows[1], vel_x=1e12)
     rows[2] = dict(rows[2], w_vel_x=1e12)
     rows[3] = dict(rows[3], pos_z=1e11)

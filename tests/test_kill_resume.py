@@ -29,7 +29,7 @@ import pytest
 from test_bad_input import ForkedCli
 
 from tabletennis.commands.train import config_from_args
-from tabletennis.gating import GatingPolicy
+from tabletennis.policy.gating import GatingPolicy
 from tabletennis.training import TIMING_KEYS, _read_checkpoint
 
 #: Run in the fork server: children train on the synthetic bandit instead of the simulator.
@@ -43,6 +43,8 @@ class _Backend(FakeBackend):
     def close(self):
         pass
 tabletennis.backends.LocalBackend = _Backend
+import tabletennis.commands._common
+tabletennis.commands._common.LocalBackend = _Backend
 tabletennis.training._load_library = lambda config: FakeLibrary()
 tabletennis.training.BallSource = lambda launcher="default", balls_file=None: FakeSource()
 """

@@ -2,8 +2,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from tabletennis.arm import HOME_QPOS, JOINT_LIMITS, arm_model
-from tabletennis.kinematics import (
+from tabletennis.physics.arm import HOME_QPOS, JOINT_LIMITS, arm_model
+from tabletennis.primitives.kinematics import (
     joint_velocity,
     paddle_jacobian,
     paddle_pose,

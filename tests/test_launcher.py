@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 from mujoco import rollout
 
-from tabletennis import launcher, scene
-from tabletennis.constants import (
+from tabletennis.physics import scene
+from tabletennis.physics.balls import BallStates, initial_ball_states
+from tabletennis.physics.constants import (
     HITTING_PLANE_X,
     HITTING_REGION_Y,
     HITTING_REGION_Z,
@@ -20,15 +21,16 @@ from tabletennis.constants import (
     TABLE_LENGTH,
     TIMESTEP,
 )
-from tabletennis.outcomes import SensorLayout
+from tabletennis.physics.outcomes import SensorLayout
+from tabletennis.stimulus import launcher, prediction, rally
 
 SHARED = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "ball-states"
 
 
-def check_serves(balls: launcher.BallStates) -> None:
+def check_serves(balls: BallStates) -> None:
     """Independent check in the ball-only scene: one bounce on the robot's half, then the plane."""
     model = scene.load_model("ball_scene")
-    init = launcher.initial_ball_states(model, balls)
+    init = initial_ball_states(model, balls)
     nstep = round(MAX_ARRIVAL_TIME / TIMESTEP) + 2
     datas = [mujoco.MjData(model) for _ in range(2)]
     states, sensordata = rollout.rollout(model, datas, init, nstep=nstep)
@@ -71,7 +73,7 @@ def test_default_serves_bounce_once_on_the_robots_half_and_reach_the_region():
     balls = launcher.launch_balls("default", 120, 1)
     assert len(balls) == 120
     check_serves(balls)
-    speed = np.linalg.norm(launcher.predict_hitting_plane(balls).velocity, axis=1)
+    speed = np.linalg.norm(prediction.predict_hitting_plane(balls).velocity, axis=1)
     assert speed.min() > 2.5 and speed.max() < 8.0
 
 
@@ -97,10 +99,10 @@ def test_spin_presets_spin_the_right_way():
 
 
 def test_prediction_matches_the_full_scene_with_the_arm_still():
-    from tabletennis.simulator import BatchSimulator
+    from tabletennis.physics.simulator import BatchSimulator
 
     balls = launcher.launch_balls("default", 6, 2)
-    stim = launcher.predict_hitting_plane(balls)
+    stim = prediction.predict_hitting_plane(balls)
     assert stim.valid.all()
     np.testing.assert_allclose(stim.position[:, 0], HITTING_PLANE_X)
     with BatchSimulator(chunk_size=6) as sim:
@@ -118,12 +120,12 @@ def test_prediction_matches_the_full_scene_with_the_arm_still():
 
 
 def test_invalid_prediction_for_a_ball_that_never_arrives():
-    balls = launcher.BallStates(
+    balls = BallStates(
         np.array([[-1.6, 0.0, 1.0], [-1.6, 0.0, 1.0]]),
         np.array([[-3.0, 0.0, 0.0], [2.0, 0.0, 0.5]]),  # away from the robot; too short
         np.zeros((2, 3)),
     )
-    stim = launcher.predict_hitting_plane(balls)
+    stim = prediction.predict_hitting_plane(balls)
     assert not stim.valid.any()
     assert np.isnan(stim.time).all()
 
@@ -141,9 +143,9 @@ def test_ball_states_shapes_and_subset():
     assert len(b.subset([0, 2])) == 2
     np.testing.assert_array_equal(b.subset(slice(1, 3)).position, b.position[1:3])
     with pytest.raises(ValueError):
-        launcher.BallStates(np.zeros((2, 3)), np.zeros((3, 3)), np.zeros((2, 3)))
+        BallStates(np.zeros((2, 3)), np.zeros((3, 3)), np.zeros((2, 3)))
     with pytest.raises(ValueError):
-        launcher.BallStates(np.zeros((2, 2)), np.zeros((2, 2)), np.zeros((2, 2)))
+        BallStates(np.zeros((2, 2)), np.zeros((2, 2)), np.zeros((2, 2)))
 
 
 def _record(**overrides):
@@ -156,7 +158,7 @@ def _record(**overrides):
 def test_load_ball_states_converts_to_the_world_frame(tmp_path):
     path = tmp_path / "balls.json"
     path.write_text(json.dumps([_record()]))
-    b = launcher.load_ball_states(path)
+    b = rally.load_ball_states(path)
     np.testing.assert_allclose(b.position, [[-1.2, 0.1, 0.3 + TABLE_HEIGHT]])
     np.testing.assert_allclose(b.velocity, [[5.0, 0.5, 1.0]])  # towards the robot (+x)
     np.testing.assert_allclose(b.spin, [[20.0, 10.0, 3.0]])
@@ -177,62 +179,62 @@ def test_load_ball_states_rejects_bad_files(tmp_path, content, message):
     path = tmp_path / "bad.json"
     path.write_text(content)
     with pytest.raises(ValueError, match=message):
-        launcher.load_ball_states(path)
+        rally.load_ball_states(path)
 
 
 def test_load_ball_states_missing_file(tmp_path):
     with pytest.raises(FileNotFoundError):
-        launcher.load_ball_states(tmp_path / "missing.json")
+        rally.load_ball_states(tmp_path / "missing.json")
 
 
 def test_packaged_rally_data_is_the_shared_data_set():
     if not SHARED.exists():
         pytest.skip("shared/ data not present")
-    assert (SHARED / "rallies-even.json").read_bytes() == launcher.RALLY_DATA.read_bytes()
-    readme = (launcher.RALLY_DATA.parent / "README.md").read_text()
+    assert (SHARED / "rallies-even.json").read_bytes() == rally.RALLY_DATA.read_bytes()
+    readme = (rally.RALLY_DATA.parent / "README.md").read_text()
     assert "CC-BY 4.0" in readme and "Google LLC" in readme
 
 
 def test_rally_filter_keeps_the_balls_that_arrive(tmp_path, monkeypatch):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
-    records = json.loads(launcher.RALLY_DATA.read_text())[:60]
+    records = json.loads(rally.RALLY_DATA.read_text())[:60]
     path = tmp_path / "rally.json"
     path.write_text(json.dumps(records))
-    all_balls = launcher.load_ball_states(path)
-    pool = launcher._rally_pool(str(path))
-    stim = launcher.predict_hitting_plane(all_balls)
+    all_balls = rally.load_ball_states(path)
+    pool = rally.rally_pool(str(path))
+    stim = prediction.predict_hitting_plane(all_balls)
     keep = stim.valid & (stim.time <= MAX_ARRIVAL_TIME)
     assert 0 < len(pool) == keep.sum() < len(all_balls)
     np.testing.assert_array_equal(pool.position, all_balls.position[keep])
     assert list((tmp_path / "cache" / "tabletennis").glob("rally-keep-*.npy"))  # cached
     preset = launcher.LauncherPreset(source=str(path))
     drawn = launcher.launch_balls(preset, 10, 0)
-    assert launcher.predict_hitting_plane(drawn).valid.all()
+    assert prediction.predict_hitting_plane(drawn).valid.all()
 
 
 @pytest.mark.slow
 def test_rally_preset_draws_real_balls_that_arrive():
     balls = launcher.launch_balls("rally", 500, 0)
-    stim = launcher.predict_hitting_plane(balls)
+    stim = prediction.predict_hitting_plane(balls)
     assert stim.valid.all() and (stim.time <= MAX_ARRIVAL_TIME).all()
 
 
 def test_segmented_prediction_is_the_full_horizon_bit_for_bit(monkeypatch):
     # Balls stop being simulated once decided and go on from contact-free states: the
     # prediction must equal one uninterrupted rollout of the whole horizon, bit for bit.
-    candidates = launcher.BallStates.concatenate(
+    candidates = BallStates.concatenate(
         [
             launcher.sample_serves(launcher.PRESETS[p], 50, np.random.default_rng(7))
             for p in ("default", "fast")
         ]
     )
-    segmented = launcher._simulate_hitting_plane(candidates, 1)
-    monkeypatch.setattr(launcher, "PREDICTION_SEGMENTS", (10_000, 1))
-    whole = launcher._simulate_hitting_plane(candidates, 1)
+    segmented = prediction.predict_hitting_plane(candidates, nthread=1)
+    monkeypatch.setattr(prediction, "PREDICTION_SEGMENTS", (10_000, 1))
+    whole = prediction.predict_hitting_plane(candidates, nthread=1)
     assert 0.2 < whole.valid.mean() < 1.0  # both valid and invalid balls are compared
     for name in ("position", "velocity", "time", "valid"):
         np.testing.assert_array_equal(getattr(segmented, name), getattr(whole, name))
-    monkeypatch.setattr(launcher, "PREDICTION_SEGMENTS", (50, 7))  # many short segments
-    short = launcher._simulate_hitting_plane(candidates, 1)
+    monkeypatch.setattr(prediction, "PREDICTION_SEGMENTS", (50, 7))  # many short segments
+    short = prediction.predict_hitting_plane(candidates, nthread=1)
     for name in ("position", "velocity", "time", "valid"):
         np.testing.assert_array_equal(getattr(short, name), getattr(whole, name))

@@ -5,10 +5,10 @@ import sys
 import numpy as np
 import pytest
 
-from tabletennis.arm import JOINT_LIMITS, VELOCITY_LIMITS
-from tabletennis.constants import HITTING_PLANE_X
-from tabletennis.kinematics import paddle_pose, paddle_velocity
-from tabletennis.library import (
+from tabletennis.physics.arm import JOINT_LIMITS, VELOCITY_LIMITS
+from tabletennis.physics.constants import HITTING_PLANE_X
+from tabletennis.primitives.kinematics import paddle_pose, paddle_velocity
+from tabletennis.primitives.library import (
     CONTACT_OFFSET,
     LibraryConfig,
     PrimitiveLibrary,
@@ -118,7 +118,7 @@ def test_library_command_json():
 
 
 def test_dropped_candidates_are_logged(caplog):
-    with caplog.at_level("WARNING", logger="tabletennis.library"):
+    with caplog.at_level("WARNING", logger="tabletennis.primitives.library"):
         lib = generate_library(LibraryConfig(y=(1.6,), z=(1.0,), restarts=0), incoming=_incoming)
     assert len(lib) == 0 and len(lib.rejected) == 1
     assert "dropping primitive forehand_y+1.60_z1.00" in caplog.text

@@ -7,10 +7,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tabletennis import aiming, launcher, scene
-from tabletennis.constants import EPISODE_STEPS, TIMESTEP
-from tabletennis.outcomes import EpisodeOutcomes, Outcome, label_outcomes
-from tabletennis.simulator import BatchSimulator
+from tabletennis.physics import scene
+from tabletennis.physics.constants import EPISODE_STEPS, TIMESTEP
+from tabletennis.physics.outcomes import EpisodeOutcomes, Outcome, label_outcomes
+from tabletennis.physics.simulator import BatchSimulator
+from tabletennis.primitives import aiming
+from tabletennis.stimulus import launcher, prediction
 
 CHANNELS = ("paddle", "own", "opponent", "net", "floor", "arm")
 T = 400
@@ -152,7 +154,7 @@ def paddle_episodes():
 
     model = scene.load_model("paddle_scene")
     balls = launcher.launch_balls("nospin", 12, 5)
-    stim = launcher.predict_hitting_plane(balls)
+    stim = prediction.predict_hitting_plane(balls)
     home = scene.home_ctrl(model)
 
     def run(target=None, flight_time=aiming.DEFAULT_FLIGHT_TIME):

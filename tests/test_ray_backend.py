@@ -17,7 +17,7 @@ import pytest  # noqa: E402
 
 from tabletennis.backends import EpisodeBatch, LocalBackend, play_split  # noqa: E402
 from tabletennis.errors import UsageError  # noqa: E402
-from tabletennis.outcomes import EpisodeOutcomes  # noqa: E402
+from tabletennis.physics.outcomes import EpisodeOutcomes  # noqa: E402
 from tabletennis.ray_backend import (  # noqa: E402
     RAY_MISSING,
     RayBackend,
@@ -51,7 +51,7 @@ def ray_session():
 
 @pytest.fixture(scope="module")
 def library():
-    from tabletennis.library import default_library
+    from tabletennis.primitives.library import default_library
 
     return default_library()
 
@@ -74,7 +74,7 @@ def _assert_same_outcomes(a, b):
 @needs_ray
 def test_evaluation_through_ray_equals_local(ray_session, library):
     from tabletennis.evaluation import evaluate
-    from tabletennis.gating import initial_policy
+    from tabletennis.policy.gating import initial_policy
 
     policy = initial_policy("uniform", library)  # varied outcomes
     kw = dict(episodes=20, library=library, seed=11, batch_size=8)
@@ -95,7 +95,8 @@ def test_evaluation_through_ray_equals_local(ray_session, library):
 
 @needs_ray
 def test_split_tasks_and_different_seeds(ray_session, library):
-    from tabletennis.launcher import launch_balls, predict_hitting_plane
+    from tabletennis.stimulus.launcher import launch_balls
+    from tabletennis.stimulus.prediction import predict_hitting_plane
 
     rng = np.random.default_rng([5, 0])
     balls = launch_balls("default", 8, rng)
@@ -135,7 +136,8 @@ def test_split_tasks_and_different_seeds(ray_session, library):
 
 
 def test_split_batch_slices_in_order():
-    from tabletennis.launcher import launch_balls, predict_hitting_plane
+    from tabletennis.stimulus.launcher import launch_balls
+    from tabletennis.stimulus.prediction import predict_hitting_plane
 
     balls = launch_balls("default", 10, np.random.default_rng(0))
     batch = EpisodeBatch(balls, np.arange(10), predict_hitting_plane(balls))
@@ -236,13 +238,11 @@ def test_backend_options_errors_are_one_line(capsys, monkeypatch):
 
 @needs_ray
 def test_oracle_through_ray_equals_the_simulator(ray_session, library):
-    from tabletennis.episodes import oracle
-    from tabletennis.launcher import launch_balls
-    from tabletennis.simulator import BatchSimulator
+    from tabletennis.oracle import oracle
+    from tabletennis.stimulus.launcher import launch_balls
 
     balls = launch_balls("default", 1, np.random.default_rng([2, 0]))
-    with BatchSimulator(nthread=1) as sim:
-        local = oracle(library, balls, generalize=True, simulator=sim)
+    local = oracle(library, balls, generalize=True, backend=LocalBackend(1))
     remote = oracle(library, balls, generalize=True, backend=RayBackend(), batch_size=10)
     np.testing.assert_array_equal(remote.labels, local.labels)
     assert remote.labels.shape == (1, len(library))

@@ -10,8 +10,8 @@ from mujoco import rollout
 from rerun.chunk import RrdReader
 from scipy.spatial.transform import Rotation
 
-from tabletennis import recording
-from tabletennis.recording import (
+from tabletennis.io import recording
+from tabletennis.io.recording import (
     detect_bounces,
     read_episode_paths,
     read_events,
@@ -354,10 +354,10 @@ def test_only_this_module_imports_rerun():
 @pytest.fixture(scope="module")
 def pipeline(tmp_path_factory):
     """A small library of real primitives (IK for three hitting points), serves, a simulator."""
-    pytest.importorskip("tabletennis.simulator")
-    from tabletennis.launcher import launch_balls
-    from tabletennis.library import PrimitiveLibrary, make_primitive
-    from tabletennis.simulator import BatchSimulator
+    pytest.importorskip("tabletennis.physics.simulator")
+    from tabletennis.physics.simulator import BatchSimulator
+    from tabletennis.primitives.library import PrimitiveLibrary, make_primitive
+    from tabletennis.stimulus.launcher import launch_balls
 
     points = [("forehand", 0.3, 1.0), ("backhand", -0.3, 1.0), ("forehand", 0.1, 1.15)]
     primitives = []
@@ -375,13 +375,14 @@ def pipeline(tmp_path_factory):
 
 
 def test_record_episodes_matches_an_independent_simulation(pipeline, tmp_path):
-    from tabletennis.episodes import build_controls, play_episodes
-    from tabletennis.launcher import predict_hitting_plane
-    from tabletennis.scene import ball_state_indices
+    from tabletennis.episodes import play_episodes, record_episodes
+    from tabletennis.physics.scene import ball_state_indices
+    from tabletennis.primitives.strokes import build_controls
+    from tabletennis.stimulus.prediction import predict_hitting_plane
 
     library, balls, simulator, _ = pipeline
     indices = np.arange(4) % len(library)
-    summary = recording.record_episodes(
+    summary = record_episodes(
         tmp_path / "e2e.rrd", library, balls, indices=indices, simulator=simulator, state_stride=5
     )
     # The same episodes played as evaluation plays them, independently of the recording.
@@ -424,7 +425,7 @@ def test_record_cli_writes_rrd_json_and_png(pipeline, tmp_path, capsys):
 
 def test_record_first_failures_of_an_evaluation(pipeline, tmp_path, capsys):
     from tabletennis import cli
-    from tabletennis.outcomes import Outcome
+    from tabletennis.physics.outcomes import Outcome
 
     out = tmp_path / "failures.rrd"
     argv = ["record", "--first-failures", "30", "--out", str(out), "--json", "--with-success"]
@@ -438,7 +439,7 @@ def test_record_first_failures_of_an_evaluation(pipeline, tmp_path, capsys):
 
 def test_first_of_each_kind_picks_first_failures():
     from tabletennis.commands.record import first_of_each_kind
-    from tabletennis.outcomes import Outcome
+    from tabletennis.physics.outcomes import Outcome
 
     labels = np.array([Outcome.RETURNED, Outcome.NET, Outcome.MISS, Outcome.NET, Outcome.RETURNED])
     np.testing.assert_array_equal(first_of_each_kind(labels, with_success=False), [1, 2])
@@ -461,7 +462,7 @@ def test_rerun_verifies_the_recording_and_its_blueprint(rrd):
 
 
 def test_episode_figure_projects_paths_onto_top_and_side_views():
-    from tabletennis.episode_plot import episode_figure, outcome_colour
+    from tabletennis.io.episode_plot import episode_figure, outcome_colour
 
     t = np.linspace(0.0, 1.0, 50)
     ball = np.column_stack([-1.5 + 3.0 * t, 0.2 * t, 1.0 + 0.3 * np.sin(3 * t)])

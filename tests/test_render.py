@@ -16,7 +16,7 @@ def _gl_available() -> tuple[bool, str]:
     backend = os.environ.get("MUJOCO_GL", "egl") or "egl"
     code = (
         "import os; os.environ.setdefault('MUJOCO_GL', 'egl')\n"
-        "from tabletennis.commands.render import _gl_context\n"
+        "from tabletennis.io.rendering import _gl_context\n"
         "c = _gl_context(8, 8); c.make_current(); c.free()\n"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 from mujoco import rollout
 
-from tabletennis import cli, recording
-from tabletennis.scene import ball_state_indices, home_ctrl, home_state, load_model
+from tabletennis import cli
+from tabletennis.io import recording
+from tabletennis.physics.scene import ball_state_indices, home_ctrl, home_state, load_model
 
 NAMES = {0: "RETURNED", 1: "MISS"}
 

@@ -247,7 +247,7 @@ def test_model_based_update_is_robust(states, actions, seed, exponent, constant,
     epsilon=epsilons,
 )
 def test_gating_update_never_exceeds_the_bound(seed, n, exponent, kind, epsilon):
-    from tabletennis.gating import gating_probabilities, reps_gating_update
+    from tabletennis.policy.gating import gating_probabilities, reps_gating_update
 
     rng = np.random.default_rng(seed)
     k, d = 5, 4

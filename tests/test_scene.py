@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from tabletennis import constants, scene
+from tabletennis.physics import constants, scene
 
 
 def _warnings(data: mujoco.MjData) -> dict[int, int]:
@@ -67,7 +67,7 @@ def test_table_net_and_ball_sizes_from_the_compiled_model():
 
 
 def test_home_keyframe_holds_the_arm_at_its_home_posture():
-    arm = pytest.importorskip("tabletennis.arm")
+    arm = pytest.importorskip("tabletennis.physics.arm")
     model = scene.load_model()
     key = model.key("home")
     qpos = np.array([key.qpos[model.joint(f"joint{i}").qposadr[0]] for i in range(1, 8)])
@@ -111,7 +111,8 @@ def test_mass_on_the_fixed_bodies_would_change_nothing_but_the_cost():
     """The massless table and net simulate bit for bit like massive ones (with contacts)."""
     from mujoco import rollout
 
-    from tabletennis.launcher import initial_ball_states, launch_balls
+    from tabletennis.physics.balls import initial_ball_states
+    from tabletennis.stimulus.launcher import launch_balls
 
     light = scene.load_model("scene")
     heavy = scene.load_model("scene")

@@ -5,10 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tabletennis import aiming, launcher, scene
-from tabletennis.constants import EPISODE_STEPS, TIMESTEP
-from tabletennis.outcomes import Outcome
-from tabletennis.simulator import BatchSimulator, simulate_reference
+from tabletennis.physics import scene
+from tabletennis.physics.balls import BallStates
+from tabletennis.physics.constants import EPISODE_STEPS, TIMESTEP
+from tabletennis.physics.outcomes import Outcome
+from tabletennis.physics.simulator import BatchSimulator, simulate_reference
+from tabletennis.primitives import aiming
+from tabletennis.stimulus import launcher, prediction
 
 
 @pytest.fixture(scope="module")
@@ -18,7 +21,7 @@ def paddle_case():
 
     model = scene.load_model("paddle_scene")
     balls = launcher.launch_balls("default", 4, 21)
-    stim = launcher.predict_hitting_plane(balls)
+    stim = prediction.predict_hitting_plane(balls)
     aim = aiming.aim_return(stim.position, stim.velocity)
     ctrl = stroke_controls(scene.home_ctrl(model), stim.position, stim.time, aim.normal,
                            aim.paddle_velocity, nstep=1300)  # fmt: skip
@@ -69,7 +72,7 @@ def test_kept_frames_start_at_launch_and_follow_the_stride():
 
 def test_unstable_episode_is_invalid_and_does_not_disturb_the_others():
     balls = launcher.launch_balls("default", 3, 9)
-    wild = launcher.BallStates(balls.position, balls.velocity * np.array([[1], [1e12], [1]]),
+    wild = BallStates(balls.position, balls.velocity * np.array([[1], [1e12], [1]]),
                                balls.spin)  # fmt: skip
     with BatchSimulator(chunk_size=3) as sim:
         ctrl = np.tile(scene.home_ctrl(sim.model), (1, EPISODE_STEPS, 1))
@@ -124,6 +127,6 @@ def test_invalid_flags_and_bad_controls():
 
 def test_timestep_and_horizon():
     assert EPISODE_STEPS * TIMESTEP == pytest.approx(1.6)
-    stim = launcher.predict_hitting_plane(launcher.launch_balls("slow", 30, 0))
+    stim = prediction.predict_hitting_plane(launcher.launch_balls("slow", 30, 0))
     # the slowest serves still leave 0.55 s (aiming's default return flight) in the horizon
     assert stim.time.max() + aiming.DEFAULT_FLIGHT_TIME <= EPISODE_STEPS * TIMESTEP

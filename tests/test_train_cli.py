@@ -43,8 +43,8 @@ def test_missing_and_corrupt_policy_files_exit_2(tmp_path):
 
 
 def test_policy_of_another_library_exit_2(tmp_path):
-    from tabletennis.gating import initial_policy
-    from tabletennis.library import default_library
+    from tabletennis.policy.gating import initial_policy
+    from tabletennis.primitives.library import default_library
 
     lib = default_library()
     pol = initial_policy("uniform", lib)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from test_evaluation import FakeBackend, FakeLibrary, FakeSource
 
-from tabletennis.gating import GatingPolicy
+from tabletennis.policy.gating import GatingPolicy
 from tabletennis.training import TrainingConfig, strip_timings, train
 
 

@@ -3,10 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
 from typing import Any
+
+from tqdm import tqdm
+
+from tabletennis.backends import Backend, LocalBackend
+from tabletennis.config import OPTION
+from tabletennis.errors import UsageError
+from tabletennis.ray_backend import RayBackend
 
 
 def _number(text: str, cast, accept, unparsable: str, out_of_range: str):
@@ -57,6 +65,48 @@ def positive_float(text: str) -> float:
     )
 
 
+_SIMPLE_TYPES = {"int": int, "float": float, "str": str, "bool": bool}
+_CHECKED = {
+    (int, "positive"): positive_int,
+    (int, "non-negative"): non_negative_int,
+    (float, "positive"): positive_float,
+    (float, "non-negative"): non_negative_float,
+}
+
+
+def _config_options(config: type) -> list[tuple[dataclasses.Field, dict]]:
+    return [(f, f.metadata[OPTION]) for f in dataclasses.fields(config) if OPTION in f.metadata]
+
+
+def add_config_arguments(parser: argparse.ArgumentParser, config: type) -> None:
+    """Add a ``--flag`` for every field of the dataclass ``config`` that declares an option.
+
+    The flag is the field's name with dashes; its default, type and help come from the field
+    (``tabletennis.config.option``), so they are stated once. Booleans become switches.
+    """
+    for f, spec in _config_options(config):
+        kind = spec["kind"] or _SIMPLE_TYPES[str(f.type)]
+        flag = "--" + f.name.replace("_", "-")
+        if kind is bool:
+            parser.add_argument(flag, action="store_true", dest=f.name, help=spec["help"])
+            continue
+        default = f.default
+        default_text = "none" if default is None else f"{default:g}" if kind is float else default
+        parser.add_argument(
+            flag,
+            dest=f.name,
+            type=_CHECKED.get((kind, spec["check"]), kind),
+            default=f.default,
+            metavar=spec["metavar"],
+            help=f"{spec['help']} (default {default_text})",
+        )
+
+
+def config_kwargs(config: type, args: argparse.Namespace) -> dict[str, Any]:
+    """The values of the options ``add_config_arguments(parser, config)`` added, by field name."""
+    return {f.name: getattr(args, f.name) for f, _ in _config_options(config)}
+
+
 def add_ball_source_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``--launcher PRESET`` and ``--balls FILE.json`` (mutually exclusive)."""
     group = parser.add_mutually_exclusive_group()
@@ -65,7 +115,7 @@ def add_ball_source_arguments(parser: argparse.ArgumentParser) -> None:
         default="default",
         metavar="PRESET",
         help="launcher preset for the incoming balls (default: %(default)s; "
-        "see tabletennis.launcher.PRESETS, 'rally' replays real rally balls)",
+        "see tabletennis.stimulus.launcher.PRESETS, 'rally' replays real rally balls)",
     )
     group.add_argument(
         "--balls",
@@ -142,11 +192,11 @@ def check_output_file(path: Path, option: str = "--out") -> None:
     A folder at ``path``, or a file where one of its parent folders should be, is an error.
     """
     if path.is_dir():
-        raise ValueError(f"{option} {path} is a folder, not a file")
+        raise UsageError(f"{option} {path} is a folder, not a file")
     for ancestor in path.parents:
         if ancestor.exists():
             if not ancestor.is_dir():
-                raise ValueError(f"cannot write {option} {path}: {ancestor} is not a folder")
+                raise UsageError(f"cannot write {option} {path}: {ancestor} is not a folder")
             return
 
 
@@ -162,8 +212,6 @@ def progress_bar(total: int, desc: str, unit: str = "episode", disable: bool = F
 
     The returned callable also has ``.close()``. ``info`` entries are shown as the postfix.
     """
-    from tqdm import tqdm
-
     bar = tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, disable=disable, leave=False)
 
     def progress(done: int, total_: int, info: dict | None = None) -> None:
@@ -199,7 +247,7 @@ def add_backend_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def backend_from_args(args: argparse.Namespace) -> Any:
+def backend_from_args(args: argparse.Namespace) -> Backend:
     """The backend that ``--backend``/``--address`` (and ``--threads``) name; call ``close()``.
 
     With ``--backend ray``, ``--threads`` is the number of simulation threads (and CPUs) of each
@@ -208,17 +256,11 @@ def backend_from_args(args: argparse.Namespace) -> Any:
     Raises:
         UsageError: ``--address`` without ``--backend ray``.
     """
-    from tabletennis.errors import UsageError
-
     backend = getattr(args, "backend", "local") or "local"
     address = getattr(args, "address", None)
     threads = getattr(args, "threads", None)
     if backend == "local":
         if address is not None:
             raise UsageError("--address needs --backend ray")
-        from tabletennis.backends import LocalBackend
-
         return LocalBackend(threads)
-    from tabletennis.ray_backend import RayBackend
-
     return RayBackend(address, threads_per_task=threads or 1)

@@ -23,6 +23,10 @@ from tabletennis.commands._common import (
     print_json,
     progress_bar,
 )
+from tabletennis.evaluation import DEFAULT_BATCH_SIZE, evaluate
+from tabletennis.policy.gating import DEFAULT_TEMPERATURE, GatingPolicy, initial_policy
+from tabletennis.primitives.library import PrimitiveLibrary, default_library, load_library
+from tabletennis.stimulus.source import BallSource
 
 NAME = "evaluate"
 HELP = "headless success rate of a gating policy (Wilson interval, outcomes, per-primitive use)"
@@ -46,13 +50,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_backend_arguments(parser)
 
 
-def load_policy(args: argparse.Namespace, library, saved=None):
+def load_policy(
+    args: argparse.Namespace, library: PrimitiveLibrary, saved: GatingPolicy | None = None
+) -> GatingPolicy:
     """The policy named by ``--policy`` / ``--init`` (default: the distance prior).
 
     ``saved`` is the already loaded ``--policy`` file, if the caller read it first.
     """
-    from tabletennis.gating import DEFAULT_TEMPERATURE, GatingPolicy, initial_policy
-
     if saved is None and getattr(args, "policy", None) is not None:
         saved = GatingPolicy.load(args.policy)
     if saved is not None:
@@ -66,10 +70,6 @@ def load_policy(args: argparse.Namespace, library, saved=None):
 
 def run(args: argparse.Namespace) -> int:
     """Evaluate and print the result."""
-    from tabletennis.evaluation import DEFAULT_BATCH_SIZE, BallSource, evaluate
-    from tabletennis.gating import GatingPolicy
-    from tabletennis.library import default_library, load_library
-
     saved = GatingPolicy.load(args.policy) if args.policy is not None else None
     library = load_library(args.library) if args.library else default_library()
     policy = load_policy(args, library, saved)

@@ -14,6 +14,8 @@ import logging
 from pathlib import Path
 
 from tabletennis.commands._common import check_output_file, print_json, progress_bar
+from tabletennis.errors import UsageError
+from tabletennis.primitives.library import DEFAULT_LIBRARY_PATH, generate_library, load_library
 
 NAME = "library"
 HELP = "build (--out FILE), inspect and save the library of striking primitives"
@@ -51,14 +53,8 @@ def summary(library) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     """Build or inspect a library and print its summary."""
-    from tabletennis.library import (
-        DEFAULT_LIBRARY_PATH,
-        generate_library,
-        load_library,
-    )
-
     if args.out is not None and args.library is not None:
-        raise ValueError("give either --out (build) or --library (inspect), not both")
+        raise UsageError("give either --out (build) or --library (inspect), not both")
     if args.out is not None:
         check_output_file(args.out)  # before the minutes of generation
         if not args.json:

@@ -24,6 +24,9 @@ from tabletennis.commands._common import (
     print_json,
     progress_bar,
 )
+from tabletennis.oracle import oracle
+from tabletennis.primitives.library import default_library, load_library
+from tabletennis.stimulus.source import BallSource
 
 NAME = "oracle"
 HELP = "ceiling of selection: try every primitive on every ball (with/without generalisation)"
@@ -42,28 +45,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the oracle and print the result."""
-    from tabletennis.episodes import oracle
-    from tabletennis.evaluation import BallSource
-    from tabletennis.library import default_library, load_library
-    from tabletennis.simulator import BatchSimulator
-
     library = load_library(args.library) if args.library else default_library()
     source = BallSource(args.launcher, str(args.balls) if args.balls else None)
     source.check()
-    balls = source.draw(0, args.episodes, np.random.default_rng([args.seed, 0]))
+    incoming = source.draw(0, args.episodes, np.random.default_rng([args.seed, 0]))
     total = args.episodes * len(library)
     backend = backend_from_args(args)
     bar = progress_bar(total, "oracle", disable=args.json)
     try:
-        if args.backend == "local":
-            with BatchSimulator(nthread=args.threads) as sim:
-                result = oracle(
-                    library, balls, generalize=not args.no_generalize, simulator=sim, progress=bar
-                )
-        else:
-            result = oracle(
-                library, balls, generalize=not args.no_generalize, backend=backend, progress=bar
-            )
+        result = oracle(
+            library,
+            incoming.balls,
+            stimulus=incoming.stimulus,
+            generalize=not args.no_generalize,
+            backend=backend,
+            progress=bar,
+        )
     finally:
         bar.close()
         backend.close()

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tabletennis.backends import LocalBackend
 from tabletennis.commands._common import (
     add_ball_source_arguments,
     add_library_arguments,
@@ -25,6 +26,17 @@ from tabletennis.commands._common import (
     print_json,
     progress_bar,
 )
+from tabletennis.commands.evaluate import load_policy
+from tabletennis.commands.replay import format_summary
+from tabletennis.episodes import record_episodes
+from tabletennis.errors import UsageError
+from tabletennis.evaluation import DEFAULT_BATCH_SIZE, play_policy
+from tabletennis.io import recording
+from tabletennis.io.episode_plot import save_episode_figure
+from tabletennis.physics.balls import IncomingBalls
+from tabletennis.physics.outcomes import Outcome
+from tabletennis.primitives.library import PrimitiveLibrary, default_library, load_library
+from tabletennis.stimulus.source import BallSource
 
 NAME = "record"
 HELP = "simulate episodes headlessly and record them to a Rerun .rrd file (and a picture)"
@@ -62,16 +74,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_threads_argument(parser)
 
 
-def _library(path: Path | None):
-    from tabletennis.library import default_library, load_library
-
+def _library(path: Path | None) -> PrimitiveLibrary:
     return load_library(path) if path is not None else default_library()
 
 
 def first_of_each_kind(labels: np.ndarray, *, with_success: bool) -> np.ndarray:
     """Indices of the first episode of each failure label (and of the first return), in order."""
-    from tabletennis.outcomes import Outcome
-
     labels = np.asarray(labels)
     kinds = [o for o in Outcome if with_success or o != Outcome.RETURNED]
     picked = [int(np.argmax(labels == o)) for o in kinds if np.any(labels == o)]
@@ -80,9 +88,6 @@ def first_of_each_kind(labels: np.ndarray, *, with_success: bool) -> np.ndarray:
 
 def _select_from_evaluation(args, library, policy, source, backend):
     """Balls and primitives of the first failures of an evaluation with the same seed."""
-    from tabletennis.evaluation import DEFAULT_BATCH_SIZE, play_policy, take_rows
-    from tabletennis.launcher import BallStates
-
     bar = progress_bar(args.first_failures, "evaluating", disable=args.json)
     try:
         played = play_policy(
@@ -99,7 +104,7 @@ def _select_from_evaluation(args, library, policy, source, backend):
         bar.close()
     picked = first_of_each_kind(played.label, with_success=args.with_success)
     if picked.size == 0:
-        raise ValueError(f"no {'episodes' if args.with_success else 'failures'} to record")
+        raise UsageError(f"no {'episodes' if args.with_success else 'failures'} to record")
     # Redraw each picked episode's batch exactly as play_policy drew it, then take its row.
     batches: dict[int, object] = {}
     parts = []
@@ -109,18 +114,13 @@ def _select_from_evaluation(args, library, policy, source, backend):
             size = min(DEFAULT_BATCH_SIZE, args.first_failures - b * DEFAULT_BATCH_SIZE)
             rng = np.random.default_rng([args.seed, b])
             batches[b] = source.draw(b * DEFAULT_BATCH_SIZE, size, rng)
-        parts.append(take_rows(batches[b], np.array([row])))
-    balls = BallStates.concatenate(parts)
-    return balls, played.actions[picked], picked, played.label[picked]
+        parts.append(batches[b].subset([row]))
+    incoming = IncomingBalls.concatenate(parts)
+    return incoming, played.actions[picked], picked, played.label[picked]
 
 
 def run(args: argparse.Namespace) -> int:
     """Simulate, record and summarise; exit code 0."""
-    from tabletennis import recording
-    from tabletennis.backends import LocalBackend
-    from tabletennis.commands.evaluate import load_policy
-    from tabletennis.evaluation import BallSource
-
     check_output_file(args.out)
     if args.png is not None:
         check_output_file(args.png, "--png")
@@ -136,17 +136,18 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     evaluation = None
     if args.first_failures:
-        balls, indices, picked, labels = _select_from_evaluation(
+        incoming, indices, picked, labels = _select_from_evaluation(
             args, library, policy, source, backend
         )
         evaluation = {"episodes": args.first_failures, "picked": picked.tolist()}
     else:
-        balls = source.draw(0, args.episodes, np.random.default_rng([args.seed, 0]))
+        incoming = source.draw(0, args.episodes, np.random.default_rng([args.seed, 0]))
         indices = None
-    summary = recording.record_episodes(
+    summary = record_episodes(
         args.out,
         library,
-        balls,
+        incoming.balls,
+        stimulus=incoming.stimulus,
         policy=policy,
         indices=indices,
         seed=args.seed,
@@ -158,8 +159,6 @@ def run(args: argparse.Namespace) -> int:
         evaluation["labels_match"] = bool(np.array_equal(summary.label_codes, labels))
     seconds = time.perf_counter() - t0
     if args.png is not None:
-        from tabletennis.episode_plot import save_episode_figure
-
         paths = recording.read_episode_paths(args.out)
         save_episode_figure(
             args.png,
@@ -183,8 +182,6 @@ def run(args: argparse.Namespace) -> int:
             out["evaluation"] = evaluation
         print_json(out)
         return 0
-    from tabletennis.commands.replay import format_summary
-
     print(format_summary(summary))
     print(f"wrote {args.out} ({args.out.stat().st_size / 1024:.0f} KiB) in {seconds:.1f} s")
     if args.png is not None:

@@ -12,6 +12,8 @@ import math
 from pathlib import Path
 
 from tabletennis.commands._common import print_json
+from tabletennis.io import recording
+from tabletennis.io.episode_plot import save_episode_figure
 
 NAME = "replay"
 HELP = "open a recording in the Rerun viewer, or print what it holds (episodes, outcomes)"
@@ -63,11 +65,7 @@ def format_summary(summary) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Open or summarise the recording; exit code 0, or 2 (via the CLI) for a bad file."""
-    from tabletennis import recording
-
     if args.png is not None:
-        from tabletennis.episode_plot import save_episode_figure
-
         paths = recording.read_episode_paths(args.file)
         summary = paths.summary
         save_episode_figure(

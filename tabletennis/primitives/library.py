@@ -2,9 +2,10 @@
 
 Each primitive is made for one hitting point on the hitting plane and one stroke type
 (forehand on the robot's right, y > 0; backhand on its left, y < 0): the mirror law
-(:mod:`tabletennis.aiming`) gives the paddle normal and velocity that return the ball typically
-arriving there, inverse kinematics (:mod:`tabletennis.kinematics`) the hitting configuration
-``q_hit`` and joint velocities ``qd_hit``, and the striking DMP (:mod:`tabletennis.dmp`) the
+(:mod:`tabletennis.primitives.aiming`) gives the paddle normal and velocity that return the
+ball typically arriving there, inverse kinematics (:mod:`tabletennis.primitives.kinematics`) the
+hitting configuration ``q_hit`` and joint velocities ``qd_hit``, and the striking DMP
+(:mod:`tabletennis.primitives.dmp`) the
 movement from the home posture through the hit and back. Primitives that violate joint or
 velocity limits, or whose inverse kinematics fails, are dropped and the reason is logged and
 kept in ``PrimitiveLibrary.rejected``.
@@ -16,18 +17,20 @@ import hashlib
 import json
 import logging
 import os
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from tabletennis.aiming import aim_return, default_target
-from tabletennis.arm import HOME_QPOS, JOINT_LIMITS, VELOCITY_LIMITS
-from tabletennis.constants import BALL_RADIUS, HITTING_PLANE_X, TIMESTEP
-from tabletennis.dmp import StrikingDMP
-from tabletennis.kinematics import joint_velocity, solve_ik
+from tabletennis.errors import UsageError
+from tabletennis.io.files import atomic_write_text
+from tabletennis.physics.arm import HOME_QPOS, JOINT_LIMITS, VELOCITY_LIMITS
+from tabletennis.physics.constants import BALL_RADIUS, HITTING_PLANE_X, TIMESTEP
+from tabletennis.primitives.aiming import aim_return, default_target
+from tabletennis.primitives.dmp import StrikingDMP
+from tabletennis.primitives.kinematics import joint_velocity, solve_ik
+from tabletennis.stimulus.launcher import PRESETS, launch
 
 LOG = logging.getLogger(__name__)
 
@@ -110,11 +113,11 @@ class Primitive:
                 **arrays,
             )
         except (KeyError, TypeError) as exc:
-            raise ValueError(f"malformed primitive entry: {exc}") from None
+            raise UsageError(f"malformed primitive entry: {exc}") from None
         if prim.stroke not in STROKES:
-            raise ValueError(f"primitive {prim.name!r}: unknown stroke {prim.stroke!r}")
+            raise UsageError(f"primitive {prim.name!r}: unknown stroke {prim.stroke!r}")
         if prim.q_hit.shape != (7,) or prim.qd_hit.shape != (7,):
-            raise ValueError(f"primitive {prim.name!r}: q_hit and qd_hit must have 7 entries")
+            raise UsageError(f"primitive {prim.name!r}: q_hit and qd_hit must have 7 entries")
         return prim
 
 
@@ -191,13 +194,7 @@ class PrimitiveLibrary:
     def save(self, path: str | os.PathLike) -> Path:
         """Write the library as JSON, atomically (write to a temporary file, then rename)."""
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        text = json.dumps(self.to_dict(), indent=1)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
+        atomic_write_text(path, json.dumps(self.to_dict(), indent=1))
         return path
 
 
@@ -206,35 +203,35 @@ def load_library(path: str | os.PathLike) -> PrimitiveLibrary:
 
     Raises:
         FileNotFoundError: If the file does not exist.
-        ValueError: If it is truncated, not a library, or of another version.
+        UsageError: If it is truncated, not a library, or of another version.
     """
     path = Path(path)
     try:
         text = path.read_text()
     except UnicodeDecodeError:
-        raise ValueError(f"{path}: not a library file (not JSON text)") from None
+        raise UsageError(f"{path}: not a library file (not JSON text)") from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise ValueError(
+        raise UsageError(
             f"{path}: not a valid library file (truncated or corrupted: {exc})"
         ) from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise ValueError(f"{path}: not a primitive library file")
+        raise UsageError(f"{path}: not a primitive library file")
     if data.get("version") != LIBRARY_VERSION:
-        raise ValueError(
+        raise UsageError(
             f"{path}: library version {data.get('version')!r}, expected {LIBRARY_VERSION}"
         )
     prims = tuple(Primitive.from_dict(p) for p in data.get("primitives", []))
     if not prims:
-        raise ValueError(f"{path}: library has no primitives")
+        raise UsageError(f"{path}: library has no primitives")
     rejected = tuple((str(a), str(b)) for a, b in data.get("rejected", []))
     return PrimitiveLibrary(
         primitives=prims, rejected=rejected, config=data.get("config", {}), seed=data.get("seed", 0)
     )
 
 
-DEFAULT_LIBRARY_PATH = Path(__file__).resolve().parent / "data" / "default_library.json"
+DEFAULT_LIBRARY_PATH = Path(__file__).resolve().parents[1] / "data" / "default_library.json"
 
 
 def default_library() -> PrimitiveLibrary:
@@ -271,10 +268,7 @@ def nominal_incoming_velocity(points: np.ndarray, seed: int = 0, n: int = 1500) 
     A Gaussian-kernel average (bandwidth 0.12 m in y and z) of the predicted hitting-plane
     velocities of ``n`` serves of the default launcher preset.
     """
-    from tabletennis.launcher import PRESETS, launch_balls, predict_hitting_plane
-
-    balls = launch_balls(PRESETS["default"], n, seed)
-    stim = predict_hitting_plane(balls)
+    stim = launch(PRESETS["default"], n, seed).stimulus
     pos, vel = stim.position[stim.valid], stim.velocity[stim.valid]
     d2 = ((points[:, None, 1:] - pos[None, :, 1:]) ** 2).sum(-1)
     w = np.exp(-0.5 * d2 / 0.12**2) + 1e-300

@@ -26,7 +26,7 @@ row carries its own ``sim_time`` and ``episode``; the gating bars take one call 
 bar chart row being one tensor), never a ``log`` call per frame. Body poses are recovered from
 the kept physics states with ``mj_setState`` + ``mj_kinematics`` per kept frame.
 
-:func:`record_episodes` simulates (``tabletennis.episodes`` + ``tabletennis.simulator``) and
+:func:`record_episodes` simulates (``tabletennis.episodes`` + ``tabletennis.physics.simulator``) and
 writes; :func:`write_recording` writes states simulated elsewhere; :func:`summarize_recording`,
 :func:`read_episode_paths` and :func:`read_events` read a file back (``rerun.chunk.RrdReader``);
 :func:`open_in_viewer` starts the Rerun viewer where there is a display.
@@ -34,6 +34,7 @@ writes; :func:`write_recording` writes states simulated elsewhere; :func:`summar
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -49,9 +50,11 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from tabletennis.constants import BALL_RADIUS, TABLE_HEIGHT, TABLE_LENGTH, TABLE_WIDTH
-from tabletennis.outcomes import Outcome
-from tabletennis.scene import ball_state_indices
+from tabletennis.errors import UsageError
+from tabletennis.io.files import atomic_output
+from tabletennis.physics.constants import BALL_RADIUS, TABLE_HEIGHT, TABLE_LENGTH, TABLE_WIDTH
+from tabletennis.physics.outcomes import Outcome
+from tabletennis.physics.scene import ball_state_indices
 
 #: Format marker and version stored in every recording (entity ``recording``).
 FORMAT = "tabletennis-recording"
@@ -84,7 +87,7 @@ _BOUNCE_TOLERANCE = 0.05  # m, how far from a surface a velocity reversal still 
 
 
 class OutcomesLike(Protocol):
-    """What the recording needs of ``tabletennis.outcomes.EpisodeOutcomes``."""
+    """What the recording needs of ``tabletennis.physics.outcomes.EpisodeOutcomes``."""
 
     label: np.ndarray
     hit_time: np.ndarray
@@ -494,14 +497,14 @@ def write_recording(
     """Write simulated episodes to one ``.rrd`` file with the default blueprint.
 
     Args:
-        path: The ``.rrd`` file to write (its folder must exist).
+        path: The ``.rrd`` file to write (written atomically: a complete file or the old one).
         model: The model that produced ``states``.
         states: (N, T, nstate) kept full physics states (``mjSTATE_FULLPHYSICS``).
         times: (T,) or (N, T) seconds since launch of each kept state.
         outcomes: Per-episode ``label`` (N,), ``hit_time`` (N,) and ``landing_point`` (N, 3).
         probabilities: (N, K) gating probabilities π(·|s) of each episode's stimulus, or None.
         primitives: (N,) chosen primitive indices, or None (logged as -1).
-        label_names: Outcome code → name (default: ``tabletennis.outcomes.Outcome``).
+        label_names: Outcome code → name (default: ``tabletennis.physics.outcomes.Outcome``).
         primitive_names: Optional names of the K primitives for the event log.
         seed: With the states, makes the recording id deterministic.
         metadata: JSON-serialisable facts about the recording (policy, library fingerprint,
@@ -512,6 +515,42 @@ def write_recording(
     Returns:
         The summary of what was written (equal to ``summarize_recording(path)``).
     """
+    with atomic_output(path, suffix=".rrd") as tmp:
+        summary = _write_rrd(
+            tmp,
+            model,
+            states,
+            times,
+            outcomes,
+            probabilities=probabilities,
+            primitives=primitives,
+            label_names=label_names,
+            primitive_names=primitive_names,
+            seed=seed,
+            metadata=metadata,
+            ball_body=ball_body,
+            paddle_body=paddle_body,
+        )
+    return dataclasses.replace(summary, path=str(path))
+
+
+def _write_rrd(
+    path: str | Path,
+    model: mujoco.MjModel,
+    states: np.ndarray,
+    times: np.ndarray,
+    outcomes: OutcomesLike,
+    *,
+    probabilities: np.ndarray | None = None,
+    primitives: np.ndarray | None = None,
+    label_names: Mapping[int, str] | None = None,
+    primitive_names: Sequence[str] | None = None,
+    seed: int = 0,
+    metadata: Mapping[str, Any] | None = None,
+    ball_body: str = "ball",
+    paddle_body: str = "paddle",
+) -> RecordingSummary:
+    """The body of ``write_recording``: writes the file ``path`` in place."""
     states = np.asarray(states, dtype=np.float64)
     if states.ndim != 3:
         raise ValueError(f"states must be (episodes, frames, nstate), got shape {states.shape}")
@@ -735,15 +774,15 @@ def _read_batches(path: str | Path) -> dict[str, list[Any]]:
 
     path = Path(path)
     if not path.exists():
-        raise ValueError(f"recording not found: {path}")
+        raise UsageError(f"recording not found: {path}")
     if not path.is_file():
-        raise ValueError(f"not a recording file: {path}")
+        raise UsageError(f"not a recording file: {path}")
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # e.g. "no footer": the error below says enough
             reader = RrdReader(path)
             if not reader.recordings():
-                raise ValueError(f"{path} holds no Rerun recording")
+                raise UsageError(f"{path} holds no Rerun recording")
             batches: dict[str, list[Any]] = {}
             for chunk in reader.stream():
                 entity = chunk.entity_path.lstrip("/")
@@ -751,9 +790,9 @@ def _read_batches(path: str | Path) -> dict[str, list[Any]]:
     except ValueError as exc:
         if "holds no Rerun recording" in str(exc):
             raise
-        raise ValueError(f"{path} is not a readable Rerun recording (corrupted?): {exc}") from None
+        raise UsageError(f"{path} is not a readable Rerun recording (corrupted?): {exc}") from None
     except Exception as exc:  # the reader raises several exception types on bad bytes
-        raise ValueError(f"{path} is not a readable Rerun recording (corrupted?): {exc}") from None
+        raise UsageError(f"{path} is not a readable Rerun recording (corrupted?): {exc}") from None
     return batches
 
 
@@ -788,10 +827,10 @@ def _sorted_rows(batches: list[Any]) -> tuple[np.ndarray, np.ndarray, list[Any]]
 def _summary_from_batches(path: str | Path, batches: dict[str, list[Any]]) -> RecordingSummary:
     info = batches.get(ENTITY_INFO)
     if not info or _column(info, "format")[-1] != [FORMAT]:
-        raise ValueError(f"{path} is a Rerun file but not a table-tennis recording")
+        raise UsageError(f"{path} is a Rerun file but not a table-tennis recording")
     version = _column(info, "version")[-1][0]
     if version != FORMAT_VERSION:
-        raise ValueError(
+        raise UsageError(
             f"{path} has recording format version {version}, expected {FORMAT_VERSION}"
         )
     rows = batches.get(ENTITY_EPISODES, [])
@@ -917,96 +956,3 @@ def open_in_viewer(path: str | Path) -> None:
 
 # --------------------------------------------------------------------------------------------
 # Simulate and record
-
-
-def record_episodes(
-    path: str | Path,
-    library: Any,
-    balls: Any,
-    *,
-    policy: Any = None,
-    indices: np.ndarray | None = None,
-    seed: int = 0,
-    generalize: bool = True,
-    simulator: Any = None,
-    stimulus: Any = None,
-    state_stride: int = DEFAULT_STATE_STRIDE,
-    metadata: Mapping[str, Any] | None = None,
-) -> RecordingSummary:
-    """Simulate the balls with the chosen primitives, keeping the states, and write one ``.rrd``.
-
-    Args:
-        path: The ``.rrd`` file to write.
-        library: The primitive library (``tabletennis.library.PrimitiveLibrary``).
-        balls: The launched balls (``tabletennis.launcher.BallStates``, N rows).
-        policy: A ``GatingPolicy``: its π(·|s) is logged as the gating bars, and it picks the
-            primitives when ``indices`` is None.
-        indices: The primitive per ball (N,); None: sampled from ``policy`` with
-            ``numpy.random.default_rng(seed)``, uniformly when ``policy`` is None too.
-        seed: Seed of the primitive choice (and of the recording id).
-        generalize: Adapt each primitive to its predicted ball.
-        simulator: A ``tabletennis.simulator.BatchSimulator`` (default: a new one).
-        stimulus: The balls' predicted hitting-plane crossing, if already known.
-        state_stride: Keep every ``state_stride``-th physics step.
-        metadata: Extra facts to store (e.g. the training iteration).
-
-    Returns:
-        The summary of what was written.
-    """
-    from tabletennis.episodes import controls_from_plan, plan_strokes
-    from tabletennis.gating import sample_categorical
-    from tabletennis.launcher import predict_hitting_plane
-
-    if stimulus is None:
-        stimulus = predict_hitting_plane(balls)
-    n = len(balls.position)
-    k = len(library)
-    if policy is not None:
-        policy.check_library(library)
-        probabilities = np.asarray(policy.probabilities(stimulus), dtype=np.float64)
-    else:
-        probabilities = np.full((n, k), 1.0 / k)
-    if indices is None:
-        rng = np.random.default_rng(seed)
-        chosen = (
-            policy.sample(stimulus, rng)
-            if policy is not None
-            else sample_categorical(probabilities, rng)
-        )
-    else:
-        chosen = np.asarray(indices, dtype=np.int64).reshape(-1)
-        if chosen.shape != (n,) or np.any((chosen < 0) | (chosen >= k)):
-            raise ValueError(f"indices must be {n} primitive indices in [0, {k})")
-    plan = plan_strokes(library, chosen, stimulus, generalize=generalize)
-    if simulator is None:
-        from tabletennis.simulator import BatchSimulator
-
-        simulator = BatchSimulator()
-    result = simulator.run(
-        balls,
-        controls_from_plan(plan),
-        keep_states=True,
-        state_stride=state_stride,
-        # as tabletennis.episodes.play_episodes labels them: infeasible strokes are INVALID
-        invalid=np.asarray(stimulus.valid, dtype=bool) & ~plan.feasible,
-    )
-    return write_recording(
-        path,
-        simulator.model,
-        result.states,
-        result.times,
-        result.outcomes,
-        probabilities=probabilities,
-        primitives=chosen,
-        primitive_names=[library[i].name for i in range(k)],
-        seed=seed,
-        metadata={
-            **(metadata or {}),
-            "policy": getattr(policy, "name", "") if policy is not None else "uniform",
-            "library_fingerprint": library.fingerprint,
-            "primitives": k,
-            "seed": seed,
-            "generalize": generalize,
-            "state_stride": state_stride,
-        },
-    )

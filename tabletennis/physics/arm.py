@@ -8,12 +8,12 @@ with the compiled model.
 from __future__ import annotations
 
 import functools
-from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from tabletennis.constants import TIMESTEP
+from tabletennis.physics.constants import TIMESTEP
+from tabletennis.physics.scene import load_model
 
 N_JOINTS = 7
 JOINT_NAMES = tuple(f"joint{i}" for i in range(1, N_JOINTS + 1))
@@ -47,28 +47,17 @@ VELOCITY_LIMITS.setflags(write=False)
 HOME_QPOS = np.array([0.0, -1.0, 0.0, 2.0, 0.0, 0.57, 0.0])
 HOME_QPOS.setflags(write=False)
 
-_ARM_XML = Path(__file__).resolve().parent.parent / "assets" / "tabletennis" / "arm.xml"
-
 
 @functools.cache
-def _arm_model_cached() -> mujoco.MjModel:
-    try:
-        from tabletennis.scene import load_model  # the scene engineer's model finder
-    except ImportError:  # pragma: no cover - before scene.py exists
-        model = mujoco.MjModel.from_xml_path(str(_ARM_XML))
-    else:
-        model = load_model("arm")
-    model.opt.timestep = TIMESTEP
-    return model
-
-
 def arm_model() -> mujoco.MjModel:
     """The arm alone (``arm.xml``), compiled once, at the scene's timestep.
 
     Used for kinematics (inverse kinematics, Jacobians, mass matrices); the arm's joints are the
     model's only joints, so ``qpos`` is the 7 joint angles. Do not modify the returned model.
     """
-    return _arm_model_cached()
+    model = load_model("arm")
+    model.opt.timestep = TIMESTEP
+    return model
 
 
 def joint_qpos_indices(model: mujoco.MjModel) -> np.ndarray:

@@ -36,7 +36,7 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
-from tabletennis.constants import TIMESTEP
+from tabletennis.physics.constants import TIMESTEP
 
 
 class Outcome(enum.IntEnum):

@@ -1,7 +1,7 @@
 """The gating network π(i | s) = softmax(W φ(s)) and its KL-bounded REPS update.
 
 The gating selects, for each incoming ball s, one primitive i of the library. ``GatingPolicy``
-holds W (K primitives × D features), the feature map (``tabletennis.features``) and the
+holds W (K primitives × D features), the feature map (``tabletennis.policy.features``) and the
 fingerprint of the library it belongs to; it saves to and loads from a versioned JSON file.
 
 The update (DESIGN.md §4) is contextual episodic REPS: ``reps.contextual.contextual_reps`` gives
@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -33,8 +32,10 @@ import numpy as np
 from scipy.optimize import minimize
 from scipy.sparse import csr_array
 
-from tabletennis.constants import HITTING_PLANE_X
-from tabletennis.features import AFFINE_COLUMNS, StimulusFeatures, StimulusLike
+from tabletennis.errors import UsageError
+from tabletennis.io.files import atomic_write_text
+from tabletennis.physics.constants import HITTING_PLANE_X
+from tabletennis.policy.features import AFFINE_COLUMNS, StimulusFeatures, StimulusLike
 
 POLICY_FORMAT = "tabletennis-gating-policy"
 POLICY_VERSION = 1
@@ -128,7 +129,7 @@ def fit_weighted_logistic(
     """
     total = float(np.sum(sample_weights))
     if not total > 0:
-        raise ValueError("sample weights must have a positive sum")
+        raise UsageError("sample weights must have a positive sum")
     w = np.asarray(sample_weights, dtype=float) / total
     shape = initial.shape
     chosen = chosen_statistics(phi, actions, w, shape[0])
@@ -273,13 +274,13 @@ def reps_gating_update(
     from reps.contextual import contextual_reps
 
     if not epsilon > 0 or not np.isfinite(epsilon):
-        raise ValueError(f"epsilon must be a positive finite number, got {epsilon}")
+        raise UsageError(f"epsilon must be a positive finite number, got {epsilon}")
     if entropy_loss is not None and not entropy_loss >= 0:
-        raise ValueError(f"entropy_loss must be >= 0, got {entropy_loss}")
+        raise UsageError(f"entropy_loss must be >= 0, got {entropy_loss}")
     rewards = np.asarray(rewards, dtype=float)
     actions = np.asarray(actions, dtype=np.int64)
     if not np.all(np.isfinite(rewards)):
-        raise ValueError("rewards contain NaN or infinity")
+        raise UsageError("rewards contain NaN or infinity")
     cphi = phi if constraint_phi is None else constraint_phi
     log_old = log_softmax(cphi @ weights.T)
     h_old = mean_entropy(log_old)
@@ -341,7 +342,7 @@ def distance_prior_weights(
     the normalised (y_n, z_n) of ``features``.
     """
     if not temperature > 0 or not np.isfinite(temperature):
-        raise ValueError(f"temperature must be a positive finite number, got {temperature}")
+        raise UsageError(f"temperature must be a positive finite number, got {temperature}")
     h = np.asarray(hitting_points, dtype=float).reshape(-1, 3)
     c, s = features.centre, features.scale
     W = np.zeros((len(h), features.dim))
@@ -363,27 +364,6 @@ def library_fingerprint(library: Any) -> str:
     return str(fp() if callable(fp) else fp)
 
 
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` atomically: temp file in the same folder, fsync, rename.
-
-    The file is readable by everyone (0644, as ``PrimitiveLibrary.save`` writes), not 0600 as
-    ``mkstemp`` makes it. A process killed before the rename leaves only ``.NAME.*.tmp``.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as handle:
-            handle.write(text)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 @dataclass(frozen=True, eq=False)
 class GatingPolicy:
     """π(i | s) = softmax(W φ(s)) over the K primitives of one library.
@@ -403,11 +383,11 @@ class GatingPolicy:
     def __post_init__(self) -> None:
         W = np.array(self.weights, dtype=float)
         if W.ndim != 2 or W.shape[1] != self.features.dim or W.shape[0] < 1:
-            raise ValueError(
+            raise UsageError(
                 f"gating weights must have shape (K, {self.features.dim}), got {W.shape}"
             )
         if not np.all(np.isfinite(W)):
-            raise ValueError("gating weights contain NaN or infinity")
+            raise UsageError("gating weights contain NaN or infinity")
         W.setflags(write=False)
         object.__setattr__(self, "weights", W)
 
@@ -444,12 +424,12 @@ class GatingPolicy:
         """Raise ValueError unless this policy belongs to ``library`` (fingerprint and size)."""
         fp = library_fingerprint(library)
         if self.library_fingerprint != fp:
-            raise ValueError(
+            raise UsageError(
                 f"policy {self.name or ''} belongs to library {self.library_fingerprint[:12]!r}, "
                 f"not to the library in use {fp[:12]!r}"
             )
         if len(library) != self.num_primitives:
-            raise ValueError(
+            raise UsageError(
                 f"policy has {self.num_primitives} primitives, the library {len(library)}"
             )
 
@@ -475,9 +455,9 @@ class GatingPolicy:
     def from_dict(cls, data: Any, source: str = "policy") -> GatingPolicy:
         """Rebuild from ``to_dict`` output; ValueError naming the problem otherwise."""
         if not isinstance(data, dict) or data.get("format") != POLICY_FORMAT:
-            raise ValueError(f"{source} is not a gating policy file")
+            raise UsageError(f"{source} is not a gating policy file")
         if data.get("version") != POLICY_VERSION:
-            raise ValueError(
+            raise UsageError(
                 f"{source} has policy file version {data.get('version')!r}, "
                 f"this program reads version {POLICY_VERSION}"
             )
@@ -486,9 +466,9 @@ class GatingPolicy:
             weights = np.asarray(data["weights"], dtype=float)
             policy = cls(weights, features, str(data["library_fingerprint"]), str(data["name"]))
         except (KeyError, TypeError) as exc:
-            raise ValueError(f"{source} is malformed: missing or bad field {exc}") from None
+            raise UsageError(f"{source} is malformed: missing or bad field {exc}") from None
         if policy.num_primitives != data.get("num_primitives"):
-            raise ValueError(f"{source} is malformed: weights do not match num_primitives")
+            raise UsageError(f"{source} is malformed: weights do not match num_primitives")
         return policy
 
     @classmethod
@@ -498,15 +478,15 @@ class GatingPolicy:
         try:
             text = path.read_text()
         except (FileNotFoundError, NotADirectoryError):
-            raise ValueError(f"policy file {path} does not exist") from None
+            raise UsageError(f"policy file {path} does not exist") from None
         except IsADirectoryError:
-            raise ValueError(f"policy file {path} is a folder") from None
+            raise UsageError(f"policy file {path} is a folder") from None
         except UnicodeDecodeError:
-            raise ValueError(f"policy file {path} is not a text (JSON) file") from None
+            raise UsageError(f"policy file {path} is not a text (JSON) file") from None
         try:
             data = json.loads(text)
         except json.JSONDecodeError:
-            raise ValueError(f"policy file {path} is truncated or not JSON") from None
+            raise UsageError(f"policy file {path} is truncated or not JSON") from None
         return cls.from_dict(data, source=f"policy file {path}")
 
 
@@ -547,7 +527,7 @@ def initial_policy(
         return GatingPolicy(W, features, fp, f"distance(T={temperature:g})")
     path = Path(name)
     if not path.exists():
-        raise ValueError(
+        raise UsageError(
             f"unknown initial policy {name!r}: expected one of {', '.join(INITIAL_POLICIES)} "
             "or a policy file"
         )

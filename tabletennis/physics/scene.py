@@ -14,8 +14,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-_PACKAGE_ASSETS = Path(__file__).resolve().parent / "assets" / "tabletennis"
-_CHECKOUT_ASSETS = Path(__file__).resolve().parent.parent / "assets" / "tabletennis"
+_PACKAGE_ASSETS = Path(__file__).resolve().parents[1] / "assets" / "tabletennis"
+_CHECKOUT_ASSETS = Path(__file__).resolve().parents[2] / "assets" / "tabletennis"
 
 #: The scenes that ``load_model`` knows (file stem in ``assets/tabletennis``).
 SCENES = ("scene", "ball_scene", "paddle_scene", "arm")

@@ -9,8 +9,25 @@ from typing import Any
 
 import numpy as np
 
+from tabletennis.io.files import atomic_output
+
 #: The paper's table-tennis success rates (Peters et al. 2010): poor start, its plateau, best.
 PAPER_RATES = {"paper start 24%": 0.24, "paper plateau 39%": 0.39, "paper best 59%": 0.59}
+
+
+def save_figure(fig: Any, path: str | os.PathLike, *, dpi: int = 110) -> Path:
+    """Write a matplotlib figure as a PNG, atomically (a kill leaves no torn picture)."""
+    with atomic_output(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
+    return Path(path)
+
+
+def save_image(path: str | os.PathLike, image: np.ndarray) -> Path:
+    """Write an RGB image (H, W, 3) uint8 as a PNG, atomically."""
+    plt = _pyplot()
+    with atomic_output(path, suffix=".png") as tmp:
+        plt.imsave(tmp, image, format="png")
+    return Path(path)
 
 
 def _pyplot():
@@ -44,11 +61,7 @@ def learning_curve(
     for a in axes:
         a.grid(alpha=0.3)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")  # written whole, then renamed (a kill leaves no
-    fig.savefig(tmp, dpi=110, format="png")  # torn figure in a training folder)
-    os.replace(tmp, path)
+    save_figure(fig, path)
     plt.close(fig)
 
 
@@ -85,6 +98,5 @@ def experiment_curves(
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)

@@ -16,7 +16,14 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Rectangle
 
-from tabletennis.constants import NET_HEIGHT, NET_LENGTH, TABLE_HEIGHT, TABLE_LENGTH, TABLE_WIDTH
+from tabletennis.io.plots import save_figure
+from tabletennis.physics.constants import (
+    NET_HEIGHT,
+    NET_LENGTH,
+    TABLE_HEIGHT,
+    TABLE_LENGTH,
+    TABLE_WIDTH,
+)
 
 #: Colour per outcome name; other names cycle through ``_OTHER_COLOURS``.
 OUTCOME_COLOURS = {
@@ -164,6 +171,4 @@ def save_episode_figure(
 ) -> Path:
     """Draw the episodes (see :func:`episode_figure`) and save the picture; returns its path."""
     fig = episode_figure(ball, paddle, labels, landing_points, title=title)
-    path = Path(path)
-    fig.savefig(path, dpi=dpi)
-    return path
+    return save_figure(fig, path, dpi=dpi)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from tabletennis.arm import HOME_QPOS, JOINT_LIMITS, N_JOINTS, PADDLE_SITE, arm_model
+from tabletennis.physics.arm import HOME_QPOS, JOINT_LIMITS, N_JOINTS, PADDLE_SITE, arm_model
 
 
 @dataclass(frozen=True)
@@ -158,6 +158,53 @@ def _ik_once(
     pos_err = float(np.linalg.norm(target_position - pos))
     ang_err = float(np.arccos(np.clip(rot[:, 2] @ target_normal, -1.0, 1.0)))
     return q, pos_err, ang_err, it
+
+
+def refine_ik(
+    target_position: np.ndarray,
+    target_normal: np.ndarray,
+    q0: np.ndarray,
+    *,
+    iterations: int = 25,
+    damping: float = 1e-4,
+    position_tolerance: float = 3e-4,
+    angle_tolerance: float = 2e-3,
+) -> tuple[np.ndarray, float, float]:
+    """One damped-least-squares solve from ``q0``, without restarts or posture pull.
+
+    For adapting a known solution to a nearby target (the primitives' generalisation): fast,
+    deterministic, and it stays on the branch of ``q0``.
+
+    Args:
+        target_position: Paddle centre (3,) in the world frame.
+        target_normal: Unit direction (3,) of the site's z axis.
+        q0: Start (7,), e.g. the primitive's own hitting configuration.
+        iterations: Maximum iterations.
+        damping: Damping of the least-squares steps.
+        position_tolerance: Stop once the position error (m) is below this...
+        angle_tolerance: ...and the normal's angle error (rad) below this.
+
+    Returns:
+        The joint angles (7,), the position error (m) and the normal's angle error (rad).
+    """
+    q, pos_err, ang_err, _ = _ik_once(
+        _kin(), target_position, target_normal, q0, q0, iterations, damping, 0.0,
+        position_tolerance, angle_tolerance,
+    )  # fmt: skip
+    return q, pos_err, ang_err
+
+
+def mass_matrices(q: np.ndarray) -> np.ndarray:
+    """Joint-space inertia matrices (N, 7, 7) (armature included) at configurations (N, 7)."""
+    kin = _kin()
+    out = np.empty((q.shape[0], N_JOINTS, N_JOINTS))
+    full = np.zeros((kin.model.nv, kin.model.nv))
+    for k in range(q.shape[0]):  # one MuJoCo call per configuration
+        kin.update(q[k])
+        mujoco.mj_crb(kin.model, kin.data)
+        mujoco.mj_fullM(kin.model, kin.data, full)
+        out[k] = full[:N_JOINTS, :N_JOINTS]
+    return out
 
 
 def solve_ik(

@@ -1,15 +1,15 @@
 """Stimulus features φ(s) for the gating network: normalised RBFs of the hitting-plane state.
 
 The stimulus of an episode is the ball's predicted crossing of the virtual hitting plane
-(``tabletennis.launcher.Stimulus``: position, velocity, time, valid). Its lateral position y,
-height z and velocity are normalised to the hitting region (``constants.HITTING_REGION_*``), and
+(``tabletennis.physics.balls.Stimulus``: position, velocity, time, valid). Its lateral position
+y, height z and velocity are normalised to the hitting region (``constants.HITTING_REGION_*``), and
 the feature vector is
 
     φ(s) = [1, y_n, z_n, vx_n, vy_n, vz_n, g_1 … g_M]
 
 with ``g_j`` normalised Gaussian radial basis functions (they sum to one) on a regular grid of
 centres over the (y, z) hitting region. The affine terms make the distance-based prior of
-``tabletennis.gating`` exactly representable as ``W φ(s)``; the RBFs let the gating carve the
+``tabletennis.policy.gating`` exactly representable as ``W φ(s)``; the RBFs let the gating carve the
 hitting region into the areas where each primitive works. Stimuli that never reach the plane
 (``valid`` false, or non-finite values) get the features of the region's centre, so φ is always
 finite.
@@ -22,14 +22,15 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from tabletennis.constants import HITTING_REGION_Y, HITTING_REGION_Z
+from tabletennis.errors import UsageError
+from tabletennis.physics.constants import HITTING_REGION_Y, HITTING_REGION_Z
 
 #: Columns of φ holding the affine terms (y_n, z_n, vx_n, vy_n, vz_n): REPS's baseline features.
 AFFINE_COLUMNS = slice(1, 6)
 
 
 class StimulusLike(Protocol):
-    """Anything with the arrays of ``tabletennis.launcher.Stimulus``."""
+    """Anything with the arrays of ``tabletennis.stimulus.launcher.Stimulus``."""
 
     position: np.ndarray  # (N, 3)
     velocity: np.ndarray  # (N, 3)
@@ -57,11 +58,11 @@ class StimulusFeatures:
 
     def __post_init__(self) -> None:
         if not (self.y_range[1] > self.y_range[0] and self.z_range[1] > self.z_range[0]):
-            raise ValueError("feature ranges must be increasing intervals")
+            raise UsageError("feature ranges must be increasing intervals")
         if min(self.grid) < 2:
-            raise ValueError(f"the RBF grid needs at least 2 centres per axis, got {self.grid}")
+            raise UsageError(f"the RBF grid needs at least 2 centres per axis, got {self.grid}")
         if not self.width > 0 or min(self.velocity_scale) <= 0:
-            raise ValueError("RBF width and velocity scales must be positive")
+            raise UsageError("RBF width and velocity scales must be positive")
 
     # -- geometry ---------------------------------------------------------------------------
 
@@ -142,7 +143,7 @@ class StimulusFeatures:
             kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
             return cls(**kwargs)
         except TypeError as exc:
-            raise ValueError(f"malformed feature description: {exc}") from None
+            raise UsageError(f"malformed feature description: {exc}") from None
 
 
 def _feature_matrix(state: np.ndarray, centres: np.ndarray, sigma: np.ndarray) -> np.ndarray:

@@ -6,8 +6,9 @@ ball set to its launch state at t = 0, and runs ``T`` physics steps with the act
 persistent pool of threads, each with its own ``MjData``; outputs go to buffers reused from
 chunk to chunk, so memory is bounded by ``chunk_size`` whatever the number of episodes
 (``chunk_size * T * (nstate + nsensordata) * 8`` bytes, about 90 MB for 256 episodes of 1.6 s).
-Outcomes come from the contact sensors (``tabletennis.outcomes``); an episode whose simulation
-blew up (MuJoCo resets the state, the clock sensor jumps) or went non-finite is ``INVALID``.
+Outcomes come from the contact sensors (``tabletennis.physics.outcomes``); an episode whose
+simulation blew up (MuJoCo resets the state, the clock sensor jumps) or went non-finite is
+``INVALID``.
 MuJoCo's warnings about it are caught (``capture_mujoco_warnings``) and returned with the result,
 not printed to stderr nor appended to ``MUJOCO_LOG.TXT`` in the working directory.
 
@@ -17,52 +18,24 @@ gives identical outcomes (tests/test_simulator.py checks it).
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import os
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
 from mujoco import rollout
 
-from tabletennis import scene
-from tabletennis.constants import TIMESTEP
-from tabletennis.launcher import BallStates, initial_ball_states
-from tabletennis.outcomes import EpisodeOutcomes, SensorLayout, label_sensordata
+from tabletennis.physics import scene
+from tabletennis.physics.balls import BallStates, initial_ball_states
+from tabletennis.physics.constants import TIMESTEP
+from tabletennis.physics.outcomes import EpisodeOutcomes, SensorLayout, label_sensordata
+from tabletennis.physics.runtime import capture_mujoco_warnings, default_threads
 
 #: Controls: an array (N or 1, T, nu), or a function ``(start, stop) -> (stop - start, T, nu)``
 #: that builds the controls of a chunk of episodes on demand (bounded memory for huge runs).
 Controls = np.ndarray | Callable[[int, int], np.ndarray]
 
 _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
-
-
-def default_threads() -> int:
-    """One thread per core this process may run on."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
-
-
-@contextlib.contextmanager
-def capture_mujoco_warnings() -> Iterator[list[str]]:
-    """Collect MuJoCo's warnings in a list instead of printing and logging them.
-
-    MuJoCo reports an unstable simulation (NaN, Inf or huge qpos, qvel or qacc, after which it
-    resets the data) through ``mju_warning``, which by default prints to stderr and appends to
-    ``MUJOCO_LOG.TXT`` in the working directory. Inside this context the messages (also those
-    from rollout threads) go to the yielded list; the handler is process-wide and the previous
-    one is restored on exit.
-    """
-    messages: list[str] = []
-    previous = mujoco.get_mju_user_warning()
-    mujoco.set_mju_user_warning(messages.append)
-    try:
-        yield messages
-    finally:
-        mujoco.set_mju_user_warning(previous)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -111,7 +84,7 @@ class BatchSimulator:
 
     Args:
         model: the scene (default: ``scene.load_model("scene")``); it needs the ``home`` keyframe,
-            the ball's free joint ``ball_free`` and the sensors of ``tabletennis.outcomes``.
+            the ball's free joint ``ball_free`` and the sensors of ``tabletennis.physics.outcomes``.
         nthread: simulation threads (default: one per core).
         chunk_size: episodes per rollout call; bounds the memory of the output buffers.
     """

@@ -1,0 +1,1 @@
+"""The io layer: atomic files, Rerun recordings, plots and offscreen pictures."""

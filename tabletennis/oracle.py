@@ -1,0 +1,131 @@
+"""The selection oracle: every primitive against every ball, the ceiling of any gating.
+
+The N × K episodes run through a backend like every other batch of episodes (this process by
+default, or Ray workers), in batches, so the result does not depend on where they ran.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from tabletennis.backends import Backend, LocalBackend, Progress, play_split
+from tabletennis.physics.balls import BallStates, Stimulus
+from tabletennis.physics.outcomes import Outcome
+from tabletennis.primitives.library import PrimitiveLibrary
+from tabletennis.stimulus.prediction import predict_hitting_plane
+
+#: How close an outcome came to a return, best first (for the oracle's failure breakdown).
+_CLOSENESS = ("RETURNED", "OUT", "NET", "OWN_HALF", "DOUBLE_TOUCH", "TIMEOUT", "MISS",
+              "ARM_COLLISION", "INVALID")  # fmt: skip
+
+
+@dataclasses.dataclass(frozen=True)
+class OracleResult:
+    """Every primitive tried against every stimulus.
+
+    Attributes:
+        stimuli: Number of incoming balls N.
+        primitives: Library size K.
+        generalize: Whether the primitives were adapted to the balls.
+        success_rate: Fraction of balls that at least one primitive returns (the ceiling).
+        random_rate: Mean success over all (ball, primitive) pairs: the expected success of a
+            uniformly random choice of primitive.
+        failures: Outcome of the best primitive, by label, for the balls nobody returns.
+        primitive_success: (K,) success rate of each primitive over all balls.
+        labels: (N, K) outcome labels.
+        wall_time: Seconds for the whole oracle (planning and simulation).
+    """
+
+    stimuli: int
+    primitives: int
+    generalize: bool
+    success_rate: float
+    random_rate: float
+    failures: dict
+    primitive_success: np.ndarray
+    labels: np.ndarray
+    wall_time: float
+
+    def to_dict(self) -> dict:
+        """JSON-serialisable summary (without the label matrix)."""
+        return {
+            "stimuli": self.stimuli,
+            "primitives": self.primitives,
+            "generalize": self.generalize,
+            "success_rate": self.success_rate,
+            "random_rate": self.random_rate,
+            "failures": self.failures,
+            "primitive_success": [float(x) for x in self.primitive_success],
+            "wall_time": self.wall_time,
+        }
+
+
+def oracle(
+    library: PrimitiveLibrary,
+    balls: BallStates,
+    *,
+    generalize: bool,
+    stimulus: Stimulus | None = None,
+    backend: Backend | None = None,
+    batch_size: int = 256,
+    progress: Progress | None = None,
+) -> OracleResult:
+    """Try every primitive of the library against every ball (the ceiling of selection).
+
+    Args:
+        library: The primitive library (K primitives).
+        balls: N balls at launch; N * K episodes are simulated.
+        generalize: Adapt each primitive to each predicted ball.
+        stimulus: The balls' hitting-plane prediction (predicted here when not given).
+        backend: Where the episodes run (default: a ``LocalBackend`` of this process, closed
+            afterwards); the outcomes are the same on every backend.
+        batch_size: Episodes per batch.
+        progress: Optional callback ``progress(done, total, info)`` over the N * K episodes.
+    """
+    start = time.perf_counter()
+    if stimulus is None:
+        stimulus = predict_hitting_plane(balls)
+    n, k = len(balls), len(library)
+    rows = np.repeat(np.arange(n), k)
+    indices = np.tile(np.arange(k), n)
+    own = backend is None
+    backend = LocalBackend() if own else backend
+    try:
+        outcomes = play_split(
+            backend,
+            library,
+            balls.subset(rows),
+            indices,
+            stimulus=stimulus.subset(rows),
+            generalize=generalize,
+            batch_size=batch_size,
+            progress=progress,
+        )
+    finally:
+        if own:
+            backend.close()
+    labels = outcomes.label.reshape(n, k)
+    returned = labels == Outcome.RETURNED
+    rank = np.empty(len(Outcome), dtype=int)
+    for r, name in enumerate(_CLOSENESS):
+        rank[Outcome[name]] = r
+    dist = np.nan_to_num(outcomes.min_paddle_distance.reshape(n, k), nan=np.inf)
+    score = rank[labels] * 10.0 + np.minimum(dist, 1.0)
+    best = labels[np.arange(n), score.argmin(axis=1)]
+    failed = ~returned.any(axis=1)
+    values, counts = np.unique(best[failed], return_counts=True)
+    failures = {Outcome(v).name: int(c) for v, c in zip(values, counts, strict=True)}
+    return OracleResult(
+        stimuli=n,
+        primitives=k,
+        generalize=generalize,
+        success_rate=float(returned.any(axis=1).mean()) if n else 0.0,
+        random_rate=float(returned.mean()) if n else 0.0,
+        failures=failures,
+        primitive_success=returned.mean(axis=0) if n else np.zeros(k),
+        labels=labels,
+        wall_time=time.perf_counter() - start,
+    )

@@ -1,0 +1,1 @@
+"""The physics layer: constants, scene, arm, ball data, outcomes and the batched simulator."""

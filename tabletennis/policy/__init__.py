@@ -1,0 +1,1 @@
+"""The policy layer: stimulus features and the gating network over the primitives."""

@@ -1,0 +1,1 @@
+"""The primitives layer: striking DMPs, kinematics, aiming, stroke plans and the library."""

@@ -1,0 +1,255 @@
+"""Stimulus + chosen primitive → a stroke plan → arm controls for every physics step.
+
+A primitive is triggered by the stimulus (the ball's predicted crossing of the hitting plane):
+it starts ``hitting_time`` before the predicted arrival (or at launch with a compressed
+duration when the ball arrives sooner), so that its hit meets the ball. With generalisation the
+primitive's hitting configuration is adapted to the predicted ball: its hitting point is moved
+towards the ball's predicted position, but at most ``GENERALIZATION_RADIUS`` away from the
+primitive's own (a local expert), the mirror law is re-solved for the predicted incoming
+velocity and inverse kinematics, started from the primitive's ``q_hit``, gives the new ``q_hit``
+and ``qd_hit``. The controls are position targets with velocity and inertia feed-forward
+(``u = q + (kv qd + M(q_hit) qdd) / kp``) so that the position servos track the DMP, built for
+whole batches with numpy (no per-step Python loop).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from tabletennis.physics.arm import HOME_QPOS, JOINT_LIMITS, N_JOINTS, VELOCITY_LIMITS, arm_model
+from tabletennis.physics.balls import Stimulus
+from tabletennis.physics.constants import EPISODE_HORIZON, TIMESTEP
+from tabletennis.primitives.aiming import aim_return, default_target
+from tabletennis.primitives.dmp import StrikingDMP, derivative, polyval
+from tabletennis.primitives.kinematics import joint_velocity, mass_matrices, refine_ik
+from tabletennis.primitives.library import CONTACT_OFFSET, JOINT_MARGIN, PrimitiveLibrary
+
+#: Half-widths (m) in y and z of the box around a primitive's hitting point within which
+#: generalisation moves its hitting point (the library grid spacing is 0.2 m by 0.12 m).
+GENERALIZATION_RADIUS = (0.16, 0.10)
+#: Episode length (s) after launch.
+DEFAULT_HORIZON = EPISODE_HORIZON
+_CHUNK = 128  # episodes per block when building controls (bounds the memory of temporaries)
+
+
+@dataclasses.dataclass(frozen=True)
+class StrokePlan:
+    """The strokes of a batch of episodes, before they become controls.
+
+    Attributes:
+        q_hit: Hitting configurations (N, 7).
+        qd_hit: Joint velocities at the hit (N, 7).
+        start_time: When each movement starts (N,), seconds after launch.
+        duration: Movement duration up to the hit (N,).
+        return_time: Follow-through and return durations (N,).
+        feasible: (N,) whether the stroke respects joint and velocity limits (and the stimulus
+            was valid); infeasible episodes hold the home posture.
+    """
+
+    q_hit: np.ndarray
+    qd_hit: np.ndarray
+    start_time: np.ndarray
+    duration: np.ndarray
+    return_time: np.ndarray
+    feasible: np.ndarray
+
+    def subset(self, idx: np.ndarray | slice) -> StrokePlan:
+        """The plan of the episodes ``idx``."""
+        return StrokePlan(*(getattr(self, f.name)[idx] for f in dataclasses.fields(self)))
+
+
+def _servo_gains() -> tuple[np.ndarray, np.ndarray]:
+    model = arm_model()
+    kp = model.actuator_gainprm[:N_JOINTS, 0].copy()
+    kv = -model.actuator_biasprm[:N_JOINTS, 2].copy()
+    return kp, kv
+
+
+def generalize_strokes(
+    library: PrimitiveLibrary,
+    indices: np.ndarray,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    *,
+    radius: tuple[float, float] = GENERALIZATION_RADIUS,
+    iterations: int = 25,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Adapt primitives to predicted balls: new ``q_hit``, ``qd_hit`` and IK success (N,).
+
+    The hitting point moves to the predicted ball position clipped to the box of half-widths
+    ``radius`` (y, z) around the primitive's own hitting point; the mirror law is re-solved
+    there for the predicted incoming velocity; IK starts from the primitive's ``q_hit``.
+    """
+    indices = np.asarray(indices, dtype=int)
+    hp = library.hitting_points[indices]
+    delta = np.asarray(position, dtype=float) - hp
+    delta[:, 0] = 0.0
+    delta[:, 1] = np.clip(delta[:, 1], -radius[0], radius[0])
+    delta[:, 2] = np.clip(delta[:, 2], -radius[1], radius[1])
+    point = hp + delta
+    flight = np.array([float(library.config.get("flight_time", 0.55))])
+    aim = aim_return(point, velocity, default_target(point), flight[0])
+    backhand = np.array([library[i].stroke == "backhand" for i in indices])
+    face = np.where(backhand[:, None], -aim.normal, aim.normal)
+    centre = point - CONTACT_OFFSET * aim.normal
+    q_prim = library.stacked("q_hit")[indices]
+    q_new = np.empty_like(q_prim)
+    qd_new = np.empty_like(q_prim)
+    ok = np.empty(len(indices), dtype=bool)
+    for k in range(len(indices)):  # per episode (small IK problems), not per time step
+        q, pe, ne = refine_ik(centre[k], face[k], q_prim[k], iterations=iterations)
+        q_new[k] = q
+        ok[k] = pe < 3e-3 and ne < 0.03
+        qd_new[k] = joint_velocity(q, aim.paddle_velocity[k])
+    return q_new, qd_new, ok
+
+
+def plan_strokes(
+    library: PrimitiveLibrary,
+    indices: np.ndarray,
+    stimulus: Stimulus,
+    *,
+    generalize: bool = True,
+) -> StrokePlan:
+    """Choose hitting configurations and timing for each episode (see the module docstring)."""
+    indices = np.asarray(indices, dtype=int)
+    n = len(indices)
+    if stimulus.position.shape[0] != n:
+        raise ValueError(f"{n} primitive indices for {stimulus.position.shape[0]} stimuli")
+    if n and (indices.min() < 0 or indices.max() >= len(library)):
+        raise ValueError(f"primitive index out of range for a library of {len(library)}")
+    valid = np.asarray(stimulus.valid, dtype=bool).copy()
+    if generalize:
+        q_hit, qd_hit, ok = generalize_strokes(
+            library, indices, stimulus.position, stimulus.velocity
+        )
+        valid &= ok
+    else:
+        q_hit = library.stacked("q_hit")[indices]
+        qd_hit = library.stacked("qd_hit")[indices]
+    nominal = library.stacked("hitting_time")[indices]
+    arrival = np.where(valid, np.asarray(stimulus.time, dtype=float), nominal + 1.0)
+    duration = np.clip(np.minimum(nominal, arrival), 0.05, None)
+    start = arrival - duration
+    ret = library.stacked("return_time")[indices]
+    feasible = valid & _feasible(q_hit, qd_hit, duration, ret)
+    return StrokePlan(q_hit, qd_hit, start, duration, ret, feasible)
+
+
+def _feasible(
+    q_hit: np.ndarray, qd_hit: np.ndarray, duration: np.ndarray, return_time: np.ndarray
+) -> np.ndarray:
+    """Whether each stroke (N,) stays within joint limits (with margin) and velocity limits."""
+    out = np.empty(q_hit.shape[0], dtype=bool)
+    dmp = StrikingDMP()
+    s = np.linspace(0.0, 1.0, 161)
+    for lo in range(0, q_hit.shape[0], _CHUNK):
+        sl = slice(lo, lo + _CHUNK)
+        t_total = duration[sl] + return_time[sl]
+        t = s[None, :] * t_total[:, None]
+        q, qd, _ = _trajectory_rows(dmp, t, q_hit[sl], qd_hit[sl], duration[sl], return_time[sl])
+        inside = (q >= JOINT_LIMITS[:, 0] + JOINT_MARGIN) & (q <= JOINT_LIMITS[:, 1] - JOINT_MARGIN)
+        slow = np.abs(qd) <= VELOCITY_LIMITS
+        out[sl] = inside.all(axis=(1, 2)) & slow.all(axis=(1, 2))
+    return out
+
+
+def _trajectory_rows(dmp, t, q_hit, qd_hit, duration, return_time):
+    """DMP trajectories for rows with their own return times (grouped by return time)."""
+    q = np.empty(t.shape + (N_JOINTS,))
+    qd = np.empty_like(q)
+    qdd = np.empty_like(q)
+    for rt in np.unique(return_time):
+        rows = np.flatnonzero(return_time == rt)
+        a, b, c = dmp.trajectory(
+            t[rows], HOME_QPOS, q_hit[rows], qd_hit[rows], duration[rows], HOME_QPOS, float(rt)
+        )
+        q[rows], qd[rows], qdd[rows] = a, b, c
+    return q, qd, qdd
+
+
+def controls_from_plan(plan: StrokePlan, horizon: float = DEFAULT_HORIZON) -> np.ndarray:
+    """Position targets (N, T, 7) for the plan, ``T = round(horizon / TIMESTEP)``.
+
+    The target applied at step k drives the state at time ``(k + 1) * TIMESTEP``; infeasible
+    episodes hold the home posture.
+    """
+    n = plan.q_hit.shape[0]
+    steps = int(round(horizon / TIMESTEP))
+    times = (np.arange(steps) + 1) * TIMESTEP
+    kp, kv = _servo_gains()
+    dmp = StrikingDMP()
+    r, rd, rdd = dmp.forcing_response()
+    forcing = bool(np.any(r) or np.any(rdd))
+    out = np.empty((n, steps, N_JOINTS))
+    for lo in range(0, n, _CHUNK):
+        sl = slice(lo, lo + _CHUNK)
+        ctrl = _servo_targets(dmp, plan, sl, times, kp, kv, (r, rd, rdd) if forcing else None)
+        ctrl[~plan.feasible[sl]] = HOME_QPOS
+        out[sl] = ctrl
+    return out
+
+
+def _servo_targets(dmp, plan, sl, times, kp, kv, forcing):
+    """Targets ``u = q + (kv qd + M qdd) / kp`` as piecewise polynomials, evaluated in place.
+
+    ``u`` is continuous at the hit, so ``u(t) = u1(clip(tau, 0, T)) + u2(clip(tau - T, 0, R))
+    - u2(0)`` with the two phases' polynomials ``u1`` and ``u2``.
+    """
+    mass = mass_matrices(plan.q_hit[sl]) / kp[None, :, None]
+    gain = (kv / kp)[None, None, :]
+    tau = times[None, :] - plan.start_time[sl, None]
+    big_t = plan.duration[sl]
+    out = None
+    for rt in np.unique(plan.return_time[sl]):
+        rows = np.flatnonzero(plan.return_time[sl] == rt)
+        c1, c2 = dmp.coefficients(
+            HOME_QPOS, plan.q_hit[sl][rows], plan.qd_hit[sl][rows], big_t[rows], HOME_QPOS,
+            float(rt),
+        )  # fmt: skip
+        m = mass[rows]
+        u1 = c1 + gain * derivative(c1) + np.einsum("nij,npj->npi", m, derivative(derivative(c1)))
+        u2 = c2 + gain * derivative(c2) + np.einsum("nij,npj->npi", m, derivative(derivative(c2)))
+        t_rows = tau[rows]
+        part = polyval(u1, np.clip(t_rows, 0.0, big_t[rows, None]))
+        part += polyval(u2, np.clip(t_rows - big_t[rows, None], 0.0, float(rt)))
+        part -= u2[:, :1, :]
+        if forcing is not None:
+            r, rd, rdd = forcing
+            s = np.clip(t_rows / big_t[rows, None], 0.0, 1.0)
+            pos = s * (r.shape[0] - 1)
+            i0 = np.minimum(pos.astype(int), r.shape[0] - 2)
+            w = (pos - i0)[..., None]
+            tt = big_t[rows, None, None]
+            lerp = [(1 - w) * a[i0] + w * a[i0 + 1] for a in (r, rd, rdd)]
+            part += lerp[0] + gain * lerp[1] / tt + np.einsum("nij,ntj->nti", m, lerp[2]) / tt**2
+        if out is None:
+            out = np.empty((tau.shape[0],) + part.shape[1:])
+        out[rows] = part
+    return out
+
+
+def build_controls(
+    library: PrimitiveLibrary,
+    indices: np.ndarray,
+    stimulus: Stimulus,
+    *,
+    generalize: bool = True,
+    horizon: float = DEFAULT_HORIZON,
+) -> np.ndarray:
+    """Arm controls (N, T, 7) for playing primitive ``indices[n]`` against stimulus ``n``.
+
+    Args:
+        library: The primitive library.
+        indices: Primitive index per episode (N,).
+        stimulus: The :class:`tabletennis.stimulus.launcher.Stimulus` of the N balls.
+        generalize: Adapt each primitive to its predicted ball (see the module docstring).
+        horizon: Episode length in seconds (T = horizon / TIMESTEP steps).
+
+    Returns:
+        Position targets for ``actuator1`` … ``actuator7`` at every physics step.
+    """
+    plan = plan_strokes(library, indices, stimulus, generalize=generalize)
+    return controls_from_plan(plan, horizon)
