@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from reps.mdp import Transitions
+from reps.softmax import softmax
 
 TUNED_PATH = Path(__file__).with_name("tuned_baselines.json")
 
@@ -46,13 +47,6 @@ class GradientConfig:
             raise ValueError(f"momentum must be in [0, 1), got {self.momentum}")
         if self.ridge < 0:
             raise ValueError(f"ridge must be >= 0, got {self.ridge}")
-
-
-def gibbs_policy(logits: np.ndarray) -> np.ndarray:
-    """π(a|s) = softmax over a of the logits θ(s, a); works on (..., S, A)."""
-    z = logits - logits.max(axis=-1, keepdims=True)
-    w = np.exp(z)
-    return w / w.sum(axis=-1, keepdims=True)
 
 
 def policy_logits(policies: np.ndarray) -> np.ndarray:
@@ -129,7 +123,7 @@ class _GradientLearner:
     @property
     def policies(self) -> np.ndarray:
         """The current Gibbs policies (R, S, A)."""
-        return gibbs_policy(self.logits)
+        return softmax(self.logits)
 
     def gradient(self, transitions: Transitions) -> np.ndarray:
         """The ascent direction (R, S, A)."""

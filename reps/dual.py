@@ -25,6 +25,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import minimize
 
+from reps.softmax import softmax
+
 ETA_BOUNDS: tuple[float, float] = (1e-8, 1e8)
 """Bounds on the temperature in units of the returns, η/s (s from :func:`return_units`): an
 unbounded eta has been seen to explode and stop learning."""
@@ -55,10 +57,7 @@ def dual_weights(delta: np.ndarray, eta: float, log_q: np.ndarray) -> np.ndarray
     Returns:
         The weights (M,), summing to 1.
     """
-    z = log_q + (delta - np.max(delta[np.isfinite(log_q)])) / eta
-    z -= np.max(z)
-    w = np.exp(z)
-    return w / w.sum()
+    return softmax(log_q + (delta - np.max(delta[np.isfinite(log_q)])) / eta)
 
 
 def actor_update(prior_policy: np.ndarray, delta: np.ndarray, eta: float) -> np.ndarray:
@@ -74,9 +73,7 @@ def actor_update(prior_policy: np.ndarray, delta: np.ndarray, eta: float) -> np.
     """
     with np.errstate(divide="ignore"):
         z = np.log(prior_policy) + delta / eta
-    z -= np.max(z, axis=1, keepdims=True)
-    w = np.exp(z)
-    return w / w.sum(axis=1, keepdims=True)
+    return softmax(z)
 
 
 def kl_divergence(p: np.ndarray, q: np.ndarray) -> float:

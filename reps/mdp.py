@@ -17,6 +17,7 @@ import scipy.sparse as sp
 from scipy.optimize import linprog
 from scipy.sparse.csgraph import connected_components
 
+from reps.softmax import inverse_cdf_sample, softmax
 from reps.validation import check_distribution, check_finite_array
 
 
@@ -346,12 +347,6 @@ class Transitions:
     next_states: np.ndarray
 
 
-def _sample_rows(cumulative: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Index of the first cumulative probability above u, row-wise (inverse-CDF sampling)."""
-    idx = (u[:, None] >= cumulative).sum(axis=1)
-    return np.minimum(idx, cumulative.shape[1] - 1)
-
-
 def simulate(
     mdp: TabularMDP,
     policies: np.ndarray,
@@ -378,8 +373,8 @@ def simulate(
     s = np.asarray(start_states, dtype=int).copy()
     ar = np.arange(runs)
     for t in range(n_steps):
-        a = _sample_rows(policy_cdf[ar, s], rng.random(runs))
-        n = _sample_rows(mdp.cumulative_transitions[s, a], rng.random(runs))
+        a = inverse_cdf_sample(policy_cdf[ar, s], rng.random(runs))
+        n = inverse_cdf_sample(mdp.cumulative_transitions[s, a], rng.random(runs))
         out["s"][:, t], out["a"][:, t], out["n"][:, t] = s, a, n
         rewards[:, t] = mdp.R[s, a]
         s = n
@@ -408,9 +403,9 @@ def sample_stationary(
     runs = policies.shape[0]
     u = rng.random((3, runs * n_samples))
     run_index = np.repeat(np.arange(runs), n_samples)
-    s = _sample_rows(np.cumsum(state_distributions, axis=1)[run_index], u[0])
-    a = _sample_rows(np.cumsum(policies, axis=2)[run_index, s], u[1])
-    n = _sample_rows(mdp.cumulative_transitions[s, a], u[2])
+    s = inverse_cdf_sample(np.cumsum(state_distributions, axis=1)[run_index], u[0])
+    a = inverse_cdf_sample(np.cumsum(policies, axis=2)[run_index, s], u[1])
+    n = inverse_cdf_sample(mdp.cumulative_transitions[s, a], u[2])
     shape = (runs, n_samples)
     return Transitions(
         s.reshape(shape), a.reshape(shape), mdp.R[s, a].reshape(shape), n.reshape(shape)
@@ -460,7 +455,9 @@ def learning_curves(
         raise ValueError(f"sampling must be 'stationary' or 'trajectory', got {sampling!r}")
     runs = learner.policies.shape[0]
     curves = np.empty((runs, n_updates + 1))
-    states = _sample_rows(np.cumsum(np.tile(mdp.initial, (runs, 1)), axis=1), rng.random(runs))
+    states = inverse_cdf_sample(
+        np.cumsum(np.tile(mdp.initial, (runs, 1)), axis=1), rng.random(runs)
+    )
     for k in range(n_updates + 1):
         policies = learner.policies
         mu = stationary_distributions(mdp, policies)
@@ -489,5 +486,4 @@ def random_policies(
     if not (np.isfinite(scale) and scale >= 0):
         raise ValueError(f"scale must be finite and >= 0, got {scale}")
     logits = scale * rng.standard_normal((n, mdp.n_states, mdp.n_actions))
-    w = np.exp(logits - logits.max(axis=2, keepdims=True))
-    return w / w.sum(axis=2, keepdims=True)
+    return softmax(logits)

@@ -40,7 +40,7 @@ Each policy update k:
 
    The KL bound is on sample weights, not on the generalised policy, so the step towards the
    fit is cut (never raised) where the mean per-state KL(π_{k+1} ‖ π_k) at the sampled states
-   would exceed ε (:func:`bounded_step`).
+   would exceed ε (:func:`reps.softmax.bounded_logit_step`).
 6. **Sample re-use** (footnote 2, ``reuse`` > 1): the critic uses the last ``reuse`` blocks
    (per car they still form one chain, so the reset trick carries over) with q uniform over
    them, and the likelihood actor is relative to the mixture of the policies that generated
@@ -63,7 +63,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.optimize import minimize
 from scipy.special import logsumexp
 
 from reps.dual import solve_dual
@@ -74,6 +73,7 @@ from reps.mountain_car import (
     VectorMountainCar,
     default_tile_coder,
 )
+from reps.softmax import bounded_logit_step, fit_weighted_logistic, gumbel_max_sample, log_softmax
 
 ACTORS = ("regression", "wml")
 ACTOR_PRIORS = ("mixture", "current")
@@ -180,11 +180,6 @@ def policy_logits(weights: np.ndarray, idx: np.ndarray) -> np.ndarray:
     return weights[:, idx].sum(axis=-1).T
 
 
-def sample_actions(logits: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Draw one action per row from softmax(logits) (Gumbel-max), (N,)."""
-    return np.argmax(logits - np.log(-np.log(rng.random(logits.shape))), axis=1)
-
-
 def feature_differences(idx: np.ndarray, next_idx: np.ndarray, n_features: int) -> sp.csr_matrix:
     """Sparse rows φ(s') − φ(s) of the samples, (M, d) CSR.
 
@@ -210,41 +205,6 @@ def tile_matrix(idx: np.ndarray, n_features: int) -> sp.csr_matrix:
     return sp.csr_matrix(
         (np.ones(m * t), idx.ravel(), np.arange(0, m * t + 1, t)), shape=(m, n_features)
     )
-
-
-def bounded_step(logits: np.ndarray, advantage: np.ndarray, eta: float, epsilon: float) -> float:
-    """The actor's step 1/η_a ≤ 1/η with mean_s KL(π_new(·|s) ‖ π_k(·|s)) ≤ ε.
-
-    π_new ∝ π_k exp(advantage / η_a) at the sampled states; the KL of this exponential tilt
-    grows monotonically with the step, so the step is found by bisection.
-
-    Args:
-        logits: (M, 3) current logits at the sampled states.
-        advantage: (M, 3) generalised Bellman errors δ̂(s, a) there.
-        eta: the dual's temperature.
-        epsilon: the KL bound.
-
-    Returns:
-        The step size 1/η_a.
-    """
-
-    def mean_kl(step: float) -> float:
-        log_old = logits - logsumexp(logits, axis=1, keepdims=True)
-        new = logits + step * advantage
-        log_new = new - logsumexp(new, axis=1, keepdims=True)
-        return float(np.mean(np.sum(np.exp(log_new) * (log_new - log_old), axis=1)))
-
-    high = 1.0 / eta
-    if mean_kl(high) <= epsilon:
-        return high
-    low = 0.0
-    for _ in range(50):
-        mid = 0.5 * (low + high)
-        if mean_kl(mid) <= epsilon:
-            low = mid
-        else:
-            high = mid
-    return low
 
 
 def regress_bellman_errors(
@@ -292,8 +252,7 @@ def mixture_ratio(
     rows = np.arange(actions.size)
 
     def log_prob(w: np.ndarray) -> np.ndarray:
-        z = policy_logits(w, idx)
-        return z[rows, actions] - logsumexp(z, axis=1)
+        return log_softmax(policy_logits(w, idx), method="logsumexp")[rows, actions]
 
     log_mix = logsumexp(np.stack([log_prob(w) for w in behaviour]), axis=0) - np.log(len(behaviour))
     return np.exp(log_prob(target) - log_mix)
@@ -310,10 +269,12 @@ def fit_gibbs_policy(
     """Weighted maximum likelihood of the Gibbs policy π(a|s) ∝ exp(w_aᵀφ(s)).
 
     Minimises Σ_i p_i (−log π_w(a_i|s_i)) + ridge / (2M) ‖w − w₀‖² (convex) with L-BFGS-B
-    from w₀. With p the REPS weights of samples drawn from q(s, a) = μ(s) π_q(a|s), the
-    likelihood's maximiser over all policies is p(a|s) ∝ π_q(a|s) exp(δ(s, a)/η): the paper's
-    actor relative to the policy (or mixture of policies) that generated the samples, with every
-    sample of a tile neighbourhood informing every action there.
+    from w₀ (:func:`reps.softmax.fit_weighted_logistic` on the sparse tile features, the
+    weights used as given). With p the REPS weights of samples drawn from
+    q(s, a) = μ(s) π_q(a|s), the likelihood's maximiser over all policies is
+    p(a|s) ∝ π_q(a|s) exp(δ(s, a)/η): the paper's actor relative to the policy (or mixture of
+    policies) that generated the samples, with every sample of a tile neighbourhood informing
+    every action there.
 
     Args:
         idx: (M, T) active tiles of the sampled states.
@@ -326,32 +287,18 @@ def fit_gibbs_policy(
     Returns:
         (3, d) fitted weights.
     """
-    m = actions.size
-    phi = tile_matrix(idx, weights0.shape[1])
-    phi_t = phi.T.tocsr()
-    onehot = np.zeros((m, N_ACTIONS))
-    onehot[np.arange(m), actions] = 1.0
-    lam = ridge / m
-
-    def objective(x: np.ndarray) -> tuple[float, np.ndarray]:
-        w = x.reshape(weights0.shape)
-        logits = phi @ w.T
-        log_pi = logits - logsumexp(logits, axis=1, keepdims=True)
-        diff = w - weights0
-        value = -float(sample_weights @ log_pi[np.arange(m), actions])
-        value += 0.5 * lam * float(np.sum(diff**2))
-        residual = sample_weights[:, None] * (np.exp(log_pi) - onehot)
-        grad = (phi_t @ residual).T + lam * diff
-        return value, grad.ravel()
-
-    result = minimize(
-        objective,
-        weights0.ravel(),
-        jac=True,
-        method="L-BFGS-B",
-        options={"maxiter": max_iterations, "gtol": 1e-10},
+    return fit_weighted_logistic(
+        tile_matrix(idx, weights0.shape[1]),
+        actions,
+        sample_weights,
+        weights0,
+        l2=ridge / actions.size,
+        max_iter=max_iterations,
+        normalize=False,
+        gtol=1e-10,
+        ftol=None,
+        form="log_probabilities",
     )
-    return result.x.reshape(weights0.shape)
 
 
 def reps_mountain_car(
@@ -389,7 +336,7 @@ def reps_mountain_car(
         at_goal = np.empty((horizon, config.cars), dtype=bool)
         current = coder.indices(env.states)
         for t in range(horizon):
-            a = sample_actions(policy_logits(weights, current), rng)
+            a = gumbel_max_sample(policy_logits(weights, current), rng)
             batch = env.step(a)
             recorder.add(batch)
             idx[t], actions[t], at_goal[t] = current, a, batch.at_goal
@@ -442,14 +389,20 @@ def reps_mountain_car(
                     config.actor_iterations,
                 )
                 direction = fitted - weights
-                step_size = bounded_step(logits, policy_logits(direction, idx), 1.0, config.epsilon)
+                step_size = bounded_logit_step(
+                    logits, policy_logits(direction, idx), 1.0, config.epsilon, method="logsumexp"
+                )
                 fraction = step_size
             else:
                 direction = regress_bellman_errors(
                     idx, actions, dual.delta, coder.n_features, config.ridge
                 )
-                step_size = bounded_step(
-                    logits, policy_logits(direction, idx), dual.eta, config.epsilon
+                step_size = bounded_logit_step(
+                    logits,
+                    policy_logits(direction, idx),
+                    1.0 / dual.eta,
+                    config.epsilon,
+                    method="logsumexp",
                 )
                 fraction = step_size * dual.eta
             weights = weights + step_size * direction

@@ -4,15 +4,14 @@ import pytest
 from reps.mountain_car import default_tile_coder
 from reps.mountain_car_reps import (
     RepsMountainCarConfig,
-    bounded_step,
     feature_differences,
     fit_gibbs_policy,
     mixture_ratio,
     policy_logits,
     regress_bellman_errors,
     reps_mountain_car,
-    sample_actions,
 )
+from reps.softmax import gumbel_max_sample
 
 
 def test_feature_differences_telescope_along_a_chain():
@@ -39,32 +38,6 @@ def test_regression_recovers_a_tile_linear_bellman_error():
     fitted = policy_logits(beta, idx)[np.arange(6000), actions]
     # The fit reproduces the centred errors (tile features are rank deficient, so compare values).
     assert np.corrcoef(fitted, delta - delta.mean())[0, 1] > 0.95
-
-
-def test_bounded_step_respects_the_policy_kl():
-    rng = np.random.default_rng(2)
-    logits = rng.normal(size=(500, 3))
-    adv = rng.normal(size=(500, 3))
-    # A tiny eta would move the policy far: the step is cut so that the mean KL is epsilon.
-    step = bounded_step(logits, adv, eta=1e-3, epsilon=0.05)
-    assert step < 1e3
-    new = logits + step * adv
-
-    def log_softmax(z):
-        return z - np.log(np.exp(z).sum(axis=1, keepdims=True))
-
-    p = np.exp(log_softmax(new))
-    kl = np.mean(np.sum(p * (log_softmax(new) - log_softmax(logits)), axis=1))
-    assert kl == pytest.approx(0.05, rel=1e-3)
-    # A large eta keeps the dual's own step.
-    assert bounded_step(logits, adv, eta=100.0, epsilon=0.05) == pytest.approx(0.01)
-
-
-def test_gibbs_sampling_matches_softmax():
-    rng = np.random.default_rng(3)
-    logits = np.tile([[0.0, np.log(2.0), np.log(5.0)]], (40_000, 1))
-    freq = np.bincount(sample_actions(logits, rng), minlength=3) / 40_000
-    assert np.allclose(freq, [0.125, 0.25, 0.625], atol=0.01)
 
 
 def test_reps_improves_steps_to_goal_over_its_first_iterations():
@@ -102,8 +75,8 @@ def test_weighted_likelihood_targets_the_sampling_mixture_tilted_by_the_bellman_
     first = np.arange(n) < n // 2
     actions = np.where(
         first,
-        sample_actions(policy_logits(w1, idx), rng),
-        sample_actions(policy_logits(w2, idx), rng),
+        gumbel_max_sample(policy_logits(w1, idx), rng),
+        gumbel_max_sample(policy_logits(w2, idx), rng),
     )
     adv = policy_logits(rng.normal(size=(3, coder.n_features)) * 0.25, idx)
     eta = 0.5

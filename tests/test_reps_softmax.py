@@ -206,3 +206,33 @@ def test_sampling_is_deterministic_for_a_seed_and_matches_probabilities():
     np.testing.assert_allclose(np.bincount(i1, minlength=3) / len(i1), [0.1, 0.6, 0.3], atol=0.015)
     # Rounding in the cumulative sum never gives an index past the last action.
     assert inverse_cdf_sample(np.array([[0.5, 0.999999]]), np.array([0.9999999])).item() == 1
+
+
+# Moved from tests/test_mountain_car_reps.py (the Mountain-Car actor's step and sampler).
+
+
+def test_bounded_logit_step_cuts_a_tiny_eta_to_the_kl_bound():
+    rng = np.random.default_rng(2)
+    logits = rng.normal(size=(500, 3))
+    adv = rng.normal(size=(500, 3))
+    # A tiny eta would move the policy far: the step is cut so that the mean KL is epsilon.
+    step = bounded_logit_step(logits, adv, 1.0 / 1e-3, 0.05, method="logsumexp")
+    assert step < 1e3
+    new = logits + step * adv
+
+    def direct_log_softmax(z):
+        return z - np.log(np.exp(z).sum(axis=1, keepdims=True))
+
+    p = np.exp(direct_log_softmax(new))
+    kl = np.mean(np.sum(p * (direct_log_softmax(new) - direct_log_softmax(logits)), axis=1))
+    assert kl == pytest.approx(0.05, rel=1e-3)
+    # A large eta keeps the dual's own step.
+    step = bounded_logit_step(logits, adv, 1.0 / 100.0, 0.05, method="logsumexp")
+    assert step == pytest.approx(0.01)
+
+
+def test_gumbel_max_sampling_matches_softmax():
+    rng = np.random.default_rng(3)
+    logits = np.tile([[0.0, np.log(2.0), np.log(5.0)]], (40_000, 1))
+    freq = np.bincount(gumbel_max_sample(logits, rng), minlength=3) / 40_000
+    assert np.allclose(freq, [0.125, 0.25, 0.625], atol=0.01)
