@@ -1,29 +1,32 @@
-"""Relative Entropy Policy Search (Peters, Mülling, Altun, AAAI 2010), its baselines and benchmarks.
+"""Relative Entropy Policy Search (Peters, Mülling, Altun, AAAI 2010): the library.
 
-numpy and scipy only: this package never imports mujoco, dm_control or rerun.
+The REPS duals (``reps.dual``), contextual episodic REPS (``reps.contextual``), the model-based
+update (``reps.model_based``, Table 1), sample-based policy iteration (``reps.policy_iteration``,
+Table 2), tabular MDPs with exact evaluation (``reps.mdp``), softmax-policy mathematics
+(``reps.softmax``) and the input checks (``reps.validation``). The paper's benchmark problems and
+baselines are in :mod:`reps.benchmarks`, which this package does not import.
+
+The function ``reps.softmax.softmax`` is not re-exported here: ``reps.softmax`` would then be the
+function rather than the module.
+
+numpy and scipy only: this package never imports tabletennis, mujoco, dm_control or rerun.
 """
 
-from reps.baselines import GradientConfig, NaturalActorCritic, VanillaPolicyGradient
 from reps.contextual import ContextualResult, contextual_reps
-from reps.dual import DualSolution, contextual_dual, reps_dual, solve_dual
+from reps.dual import DualSolution, actor_update, contextual_dual, reps_dual, solve_dual
 from reps.mdp import (
     TabularMDP,
+    Transitions,
     average_reward,
-    double_chain,
-    learning_curves,
     optimal_average_reward,
-    random_mdp,
-    random_policies,
-    single_chain,
+    sample_stationary,
+    simulate,
     state_action_distribution,
     stationary_distribution,
-    two_state,
+    stationary_distributions,
     uniform_policy,
 )
 from reps.model_based import ModelBasedResult, model_based_update
-from reps.mountain_car import VectorMountainCar, default_tile_coder
-from reps.mountain_car import step as mountain_car_step
-from reps.mountain_car_reps import RepsMountainCarConfig, reps_mountain_car
 from reps.policy_iteration import (
     BellmanDualResult,
     PolicyIterationResult,
@@ -32,45 +35,73 @@ from reps.policy_iteration import (
     policy_iteration_update,
     solve_bellman_dual,
 )
-from reps.sarsa import SarsaConfig, sarsa_lambda
-from reps.tile_coding import TileCoder
+from reps.softmax import (
+    bounded_logit_step,
+    bounded_step,
+    chosen_statistics,
+    fit_weighted_logistic,
+    gumbel_max_sample,
+    inverse_cdf_sample,
+    largest_feasible_step,
+    log_softmax,
+    mean_entropy,
+    mean_kl,
+    sample_categorical,
+    softmax_probabilities,
+    weighted_log_likelihood,
+    weighted_log_partition,
+)
+from reps.validation import (
+    check_distribution,
+    check_epsilon,
+    check_finite_array,
+    check_matrix,
+    check_sample_weights,
+)
 
 __all__ = [
     "BellmanDualResult",
     "ContextualResult",
     "DualSolution",
-    "GradientConfig",
     "ModelBasedResult",
-    "NaturalActorCritic",
     "PolicyIterationResult",
     "REPSLearner",
-    "RepsMountainCarConfig",
-    "SarsaConfig",
-    "TileCoder",
-    "VectorMountainCar",
     "Samples",
     "TabularMDP",
-    "VanillaPolicyGradient",
+    "Transitions",
+    "actor_update",
     "average_reward",
+    "bounded_logit_step",
+    "bounded_step",
+    "check_distribution",
+    "check_epsilon",
+    "check_finite_array",
+    "check_matrix",
+    "check_sample_weights",
+    "chosen_statistics",
     "contextual_dual",
     "contextual_reps",
-    "default_tile_coder",
-    "double_chain",
-    "learning_curves",
+    "fit_weighted_logistic",
+    "gumbel_max_sample",
+    "inverse_cdf_sample",
+    "largest_feasible_step",
+    "log_softmax",
+    "mean_entropy",
+    "mean_kl",
     "model_based_update",
-    "mountain_car_step",
     "optimal_average_reward",
     "policy_iteration_update",
-    "random_mdp",
-    "random_policies",
-    "reps_mountain_car",
     "reps_dual",
-    "sarsa_lambda",
-    "single_chain",
+    "sample_categorical",
+    "sample_stationary",
+    "simulate",
+    "softmax_probabilities",
     "solve_bellman_dual",
     "solve_dual",
     "state_action_distribution",
     "stationary_distribution",
-    "two_state",
+    "stationary_distributions",
     "uniform_policy",
+    "weighted_log_likelihood",
+    "weighted_log_partition",
 ]

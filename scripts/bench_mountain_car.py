@@ -1,7 +1,7 @@
 """Benchmark the vectorised Mountain Car: environment steps per second for batches of cars.
 
-Times ``reps.mountain_car.step`` (the pure dynamics) and ``VectorMountainCar.step`` (with episode
-bookkeeping and restarts) for several batch sizes, plus the tile coder, on one core.
+Times ``reps.benchmarks.mountain_car.step`` (the pure dynamics) and ``VectorMountainCar.step``
+(with episode bookkeeping and restarts) for several batch sizes, plus the tile coder, on one core.
 
     python scripts/bench_mountain_car.py [--json]
 """
@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from reps.mountain_car import VectorMountainCar, default_tile_coder, sample_starts, step
+from reps.benchmarks.mountain_car import VectorMountainCar, default_tile_coder, sample_starts, step
 
 
 def rate(fn, steps_per_call: int, min_seconds: float = 0.5) -> float:

@@ -11,7 +11,7 @@ dual solve on the baseline features the gating uses (``reps.contextual.contextua
 affine columns), the dual on all D features, the weighted fit
 (``tabletennis.gating.fit_weighted_logistic``), the KL-bounded step and the whole
 ``reps_gating_update``. Model-based: ``reps.model_based.model_based_update`` on
-``reps.mdp.random_mdp(S, A)`` with one-hot features and the uniform policy's state-action
+``reps.benchmarks.toy.random_mdp(S, A)`` with one-hot features and the uniform policy's state-action
 distribution, S in ``--states``. Times are CPU seconds, best of ``--repeats``, with BLAS on one
 thread (set before numpy loads); ``--profile`` adds the top functions of the largest cases.
 
@@ -36,8 +36,9 @@ from collections.abc import Callable  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from reps.benchmarks.toy import random_mdp  # noqa: E402
 from reps.contextual import contextual_reps  # noqa: E402
-from reps.mdp import random_mdp, stationary_distribution, uniform_policy  # noqa: E402
+from reps.mdp import stationary_distribution, uniform_policy  # noqa: E402
 from reps.model_based import model_based_update  # noqa: E402
 from tabletennis.constants import HITTING_PLANE_X, HITTING_REGION_Y, HITTING_REGION_Z  # noqa: E402
 from tabletennis.features import AFFINE_COLUMNS, StimulusFeatures  # noqa: E402

@@ -21,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from reps.mdp import random_mdp, random_policies, state_action_distribution
+from reps.benchmarks.toy import random_mdp, random_policies
+from reps.mdp import state_action_distribution
 from reps.model_based import model_based_update
 
 

@@ -28,9 +28,10 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from reps.mountain_car import curve_by_episode, curve_by_steps  # noqa: E402
-from reps.mountain_car_reps import RepsMountainCarConfig, reps_mountain_car  # noqa: E402
-from reps.sarsa import SarsaConfig, sarsa_lambda  # noqa: E402
+from reps.benchmarks.mountain_car import curve_by_episode, curve_by_steps  # noqa: E402
+from reps.benchmarks.mountain_car_reps import RepsMountainCarConfig, reps_mountain_car  # noqa: E402
+from reps.benchmarks.sarsa import SarsaConfig, sarsa_lambda  # noqa: E402
+from tabletennis.commands._common import progress_bar  # noqa: E402
 
 # SARSA's meta-parameters: the best of scripts/tune_sarsa.py (recorded in scripts/tune_sarsa.json).
 SARSA_ALPHA = 1.6
@@ -147,8 +148,6 @@ def plot(results: dict, bin_edges: np.ndarray, path: Path) -> None:
 
 
 def main() -> None:
-    from tabletennis.commands._common import progress_bar
-
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--out", type=Path, required=True)

@@ -24,15 +24,16 @@ from pathlib import Path
 
 import numpy as np
 
-from reps.baselines import GradientConfig, NaturalActorCritic, VanillaPolicyGradient, tuned_config
-from reps.mdp import (
-    double_chain,
-    learning_curves,
-    optimal_average_reward,
-    random_policies,
-    single_chain,
-    two_state,
+from reps.benchmarks.baselines import (
+    TUNED_PATH,
+    GradientConfig,
+    NaturalActorCritic,
+    VanillaPolicyGradient,
+    tuned_config,
 )
+from reps.benchmarks.learning_curves import learning_curves
+from reps.benchmarks.toy import double_chain, random_policies, single_chain, two_state
+from reps.mdp import optimal_average_reward
 from reps.policy_iteration import REPSLearner
 
 PROBLEMS = {"two_state": two_state, "single_chain": single_chain, "double_chain": double_chain}
@@ -96,7 +97,7 @@ def run_all(
         seed: the base seed.
         workers: processes.
         desc: progress-bar label.
-        init_scale: spread of the random initial policies (``reps.mdp.random_policies``).
+        init_scale: spread of the random initial policies (``reps.benchmarks.toy.random_policies``).
 
     Returns:
         {(problem, method, task index): curves (runs, updates + 1)}.
@@ -178,8 +179,6 @@ def method_configs(tuned: Path, epsilon: float, reuse: int = 0) -> dict[str, dic
 
 
 def main(argv: list[str] | None = None) -> int:
-    from reps.baselines import TUNED_PATH
-
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=150, help="learning runs (default 150)")
     parser.add_argument("--out", type=Path, required=True, help="output directory")

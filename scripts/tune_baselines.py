@@ -1,6 +1,6 @@
 """Tune the gradient baselines' meta-parameters (learning rate, momentum) on each toy problem.
 
-    python scripts/tune_baselines.py --runs 25 --out reps/tuned_baselines.json
+    python scripts/tune_baselines.py --runs 25 --out reps/benchmarks/tuned_baselines.json
 
 Grid search; the score of a setting is its mean exact average reward over all policy updates of
 all runs (the area under the learning curve, which rewards fast and high convergence). The best

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reps.sarsa import SarsaConfig, sarsa_lambda
+from reps.benchmarks.sarsa import SarsaConfig, sarsa_lambda
 
 ALPHAS = (0.2, 0.3, 0.5, 0.7, 1.0, 1.3, 1.6)
 LAMBDAS = (0.7, 0.9, 0.95)

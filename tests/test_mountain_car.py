@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from reps.mountain_car import (
+from reps.benchmarks.mountain_car import (
     EpisodeRecorder,
     VectorMountainCar,
     curve_by_episode,

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from reps.mountain_car import default_tile_coder
-from reps.mountain_car_reps import (
+from reps.benchmarks.mountain_car import default_tile_coder
+from reps.benchmarks.mountain_car_reps import (
     RepsMountainCarConfig,
     feature_differences,
     fit_gibbs_policy,

@@ -8,19 +8,16 @@ import sys
 import numpy as np
 import pytest
 
+from reps.benchmarks.toy import double_chain, random_mdp, random_policies, single_chain, two_state
 from reps.mdp import (
     TabularMDP,
     average_reward,
-    double_chain,
     optimal_average_reward,
-    random_mdp,
-    random_policies,
     sample_stationary,
     simulate,
-    single_chain,
     state_action_distribution,
     stationary_distribution,
-    two_state,
+    stationary_distributions,
     uniform_policy,
 )
 from reps.model_based import model_based_update
@@ -29,8 +26,10 @@ from reps.model_based import model_based_update
 def test_reps_imports_no_simulator_packages():
     code = (
         "import sys, reps, reps.mdp, reps.model_based, reps.policy_iteration, reps.contextual, "
-        "reps.baselines, reps.dual\n"
-        "bad = [m for m in ('mujoco', 'dm_control', 'rerun') if m in sys.modules]\n"
+        "reps.dual, reps.softmax, reps.validation\n"
+        "assert not [m for m in sys.modules if m.startswith('reps.benchmarks')]\n"
+        "import reps.benchmarks\n"
+        "bad = [m for m in ('tabletennis', 'mujoco', 'dm_control', 'rerun') if m in sys.modules]\n"
         "assert not bad, bad"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
@@ -199,8 +198,6 @@ def test_model_based_bad_input():
 
 
 def test_batched_stationary_distributions_match_exact_ones():
-    from reps.mdp import stationary_distributions
-
     m = two_state()
     pols = np.stack(
         [

@@ -5,23 +5,16 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np
 import pytest
 
-from reps.baselines import (
+from reps.benchmarks.baselines import (
     GradientConfig,
     NaturalActorCritic,
     VanillaPolicyGradient,
     natural_gradient,
     vanilla_gradient,
 )
-from reps.mdp import (
-    average_reward,
-    learning_curves,
-    random_policies,
-    sample_stationary,
-    single_chain,
-    stationary_distribution,
-    two_state,
-    uniform_policy,
-)
+from reps.benchmarks.learning_curves import learning_curves
+from reps.benchmarks.toy import random_policies, single_chain, two_state
+from reps.mdp import average_reward, sample_stationary, stationary_distribution, uniform_policy
 from reps.policy_iteration import (
     REPSLearner,
     Samples,

@@ -21,11 +21,13 @@ import pytest  # noqa: E402
 from hypothesis import HealthCheck, Phase, example, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
+from reps.benchmarks.toy import random_mdp  # noqa: E402
 from reps.contextual import contextual_reps  # noqa: E402
 from reps.dual import ETA_BOUNDS, contextual_dual, reps_dual  # noqa: E402
-from reps.mdp import TabularMDP, random_mdp  # noqa: E402
+from reps.mdp import TabularMDP  # noqa: E402
 from reps.model_based import model_based_update  # noqa: E402
 from reps.policy_iteration import solve_bellman_dual  # noqa: E402
+from tabletennis.gating import gating_probabilities, reps_gating_update  # noqa: E402
 
 #: Slack on KL ≤ ε at a reported optimum (the solver works in units of the returns and ends by
 #: raising η until KL ≤ ε, so the bound holds to rounding at any scale; the slack is margin).
@@ -247,8 +249,6 @@ def test_model_based_update_is_robust(states, actions, seed, exponent, constant,
     epsilon=epsilons,
 )
 def test_gating_update_never_exceeds_the_bound(seed, n, exponent, kind, epsilon):
-    from tabletennis.gating import gating_probabilities, reps_gating_update
-
     rng = np.random.default_rng(seed)
     k, d = 5, 4
     phi = np.column_stack([np.ones(n), rng.uniform(-1, 1, (n, d - 1))])

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from reps.mountain_car import default_tile_coder
-from reps.sarsa import SarsaConfig, epsilon_greedy, sarsa_lambda
+from reps.benchmarks.mountain_car import default_tile_coder
+from reps.benchmarks.sarsa import SarsaConfig, epsilon_greedy, sarsa_lambda
 
 
 def test_first_update_is_a_td_step_on_the_active_tiles():

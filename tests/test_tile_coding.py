@@ -3,8 +3,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from reps.mountain_car import default_tile_coder
-from reps.tile_coding import TileCoder
+from reps.benchmarks.mountain_car import default_tile_coder
+from reps.benchmarks.tile_coding import TileCoder
 
 
 def test_sizes():

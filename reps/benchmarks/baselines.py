@@ -9,7 +9,8 @@
   value, r_t − r̄ ≈ ψ_tᵀ w + φ(s_t)ᵀ v − φ(s_{t+1})ᵀ v (Peters & Schaal 2008, average reward).
 
 Both take steps with momentum, v ← β v + α g, θ ← θ + v. Their meta-parameters (α, β) are tuned
-per problem by ``scripts/tune_baselines.py`` and recorded in ``reps/tuned_baselines.json``.
+per problem by ``scripts/tune_baselines.py`` and recorded in
+``reps/benchmarks/tuned_baselines.json``.
 """
 
 from __future__ import annotations

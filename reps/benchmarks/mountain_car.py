@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from reps.benchmarks.tile_coding import TileCoder
+
 POSITION_MIN = -1.2
 POSITION_MAX = 0.5
 VELOCITY_MAX = 0.07
@@ -189,13 +191,11 @@ class VectorMountainCar:
         return BatchStep(states, np.asarray(actions), next_states, tr.at_goal, truncated, lengths)
 
 
-def default_tile_coder(n_tilings: int = 10, intervals: int = 8):
+def default_tile_coder(n_tilings: int = 10, intervals: int = 8) -> TileCoder:
     """Sutton & Barto's Mountain Car features: ``n_tilings`` (intervals+1)^2 grid tilings.
 
     The same coder serves REPS (the value function and the policy) and SARSA (action values).
     """
-    from reps.tile_coding import TileCoder
-
     return TileCoder(
         low=tuple(STATE_LOW), high=tuple(STATE_HIGH), n_tilings=n_tilings, intervals=intervals
     )

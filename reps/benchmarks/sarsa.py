@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from reps.mountain_car import (
+from reps.benchmarks.mountain_car import (
     N_ACTIONS,
     EpisodeLog,
     EpisodeRecorder,

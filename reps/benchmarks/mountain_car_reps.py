@@ -65,14 +65,14 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.special import logsumexp
 
-from reps.dual import solve_dual
-from reps.mountain_car import (
+from reps.benchmarks.mountain_car import (
     N_ACTIONS,
     EpisodeLog,
     EpisodeRecorder,
     VectorMountainCar,
     default_tile_coder,
 )
+from reps.dual import solve_dual
 from reps.softmax import bounded_logit_step, fit_weighted_logistic, gumbel_max_sample, log_softmax
 
 ACTORS = ("regression", "wml")
