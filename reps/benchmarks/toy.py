@@ -1,6 +1,6 @@
 """The paper's toy problems (Figure 1) as tabular MDPs, random MDPs and random initial policies.
 
-Two-State, Single Chain and Double Chain (Peters, Mülling, Altun 2010, Section 4), random sparse
+Two-State, Single Chain and Double Chain (Peters, Mülling, Altun 2010), random sparse
 MDPs for benchmarks and property tests, and random softmax initial policies. States and actions
 are 0-based; the paper's "state 1" is index 0 and its "action 1" index 0.
 """
