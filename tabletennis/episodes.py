@@ -15,12 +15,13 @@ from typing import Any
 
 import numpy as np
 
+from reps.softmax import sample_categorical
 from tabletennis.errors import UsageError
 from tabletennis.io.recording import DEFAULT_STATE_STRIDE, RecordingSummary, write_recording
 from tabletennis.physics.balls import BallStates, Stimulus
 from tabletennis.physics.outcomes import EpisodeOutcomes
 from tabletennis.physics.simulator import BatchSimulator, SimulationResult
-from tabletennis.policy.gating import GatingPolicy, sample_categorical
+from tabletennis.policy.gating import GatingPolicy
 from tabletennis.primitives.library import PrimitiveLibrary
 from tabletennis.primitives.strokes import controls_from_plan, plan_strokes
 from tabletennis.stimulus.prediction import predict_hitting_plane

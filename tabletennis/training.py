@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from reps.softmax import log_softmax
 from tabletennis.backends import Backend
 from tabletennis.config import option
 from tabletennis.episodes import record_episodes
@@ -38,7 +39,6 @@ from tabletennis.policy.gating import (
     DEFAULT_TEMPERATURE,
     GatingPolicy,
     initial_policy,
-    log_softmax,
     reps_gating_update,
 )
 from tabletennis.primitives.library import PrimitiveLibrary, default_library, load_library

@@ -5,20 +5,22 @@ import numpy as np
 import pytest
 from fake_library import FakeLibrary
 
+from reps.softmax import (
+    bounded_step,
+    fit_weighted_logistic,
+    log_softmax,
+    mean_entropy,
+    mean_kl,
+    sample_categorical,
+    weighted_log_likelihood,
+)
+from reps.softmax import softmax_probabilities as gating_probabilities
 from tabletennis.physics.constants import HITTING_PLANE_X, HITTING_REGION_Y, HITTING_REGION_Z
 from tabletennis.policy.features import StimulusFeatures
 from tabletennis.policy.gating import (
     GatingPolicy,
-    bounded_step,
-    fit_weighted_logistic,
-    gating_probabilities,
     initial_policy,
-    log_softmax,
-    mean_entropy,
-    mean_kl,
     reps_gating_update,
-    sample_categorical,
-    weighted_log_likelihood,
 )
 
 

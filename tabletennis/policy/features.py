@@ -18,22 +18,16 @@ finite.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 from tabletennis.errors import UsageError
+from tabletennis.physics.balls import Stimulus
 from tabletennis.physics.constants import HITTING_REGION_Y, HITTING_REGION_Z
 
 #: Columns of φ holding the affine terms (y_n, z_n, vx_n, vy_n, vz_n): REPS's baseline features.
 AFFINE_COLUMNS = slice(1, 6)
-
-
-class StimulusLike(Protocol):
-    """Anything with the arrays of ``tabletennis.stimulus.launcher.Stimulus``."""
-
-    position: np.ndarray  # (N, 3)
-    velocity: np.ndarray  # (N, 3)
 
 
 @dataclass(frozen=True)
@@ -120,7 +114,7 @@ class StimulusFeatures:
             state[~np.asarray(valid, dtype=bool).reshape(-1)] = 0.0
         return _feature_matrix(state, self.rbf_centres(), self._rbf_sigma())
 
-    def __call__(self, stimulus: StimulusLike) -> np.ndarray:
+    def __call__(self, stimulus: Stimulus) -> np.ndarray:
         """φ(s) for a batch of stimuli; returns (N, D), finite everywhere."""
         return self.from_arrays(
             stimulus.position, stimulus.velocity, getattr(stimulus, "valid", None)

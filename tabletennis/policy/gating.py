@@ -14,10 +14,9 @@ stimuli is within ε. Optionally the same line search also bounds the loss of me
 update (the remedy for premature convergence, as in hierarchical REPS), and samples from earlier
 iterations can be re-used with importance weights (``sample_weights``).
 
-All the mathematics are pure functions of arrays (``gating_probabilities``,
-``chosen_statistics`` and ``weighted_log_partition``, the two parts of
-``weighted_log_likelihood``, ``fit_weighted_logistic``, ``mean_kl``, ``mean_entropy``,
-``bounded_step``, ``reps_gating_update``).
+The softmax-policy mathematics (the weighted fit, the KL-bounded step, KL and entropy, sampling)
+are the pure functions of ``reps.softmax``, shared with the Mountain Car benchmark; this module
+adds the gating's own update (``reps_gating_update``), its priors and its file format.
 """
 
 from __future__ import annotations
@@ -29,13 +28,21 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize
-from scipy.sparse import csr_array
 
+from reps.contextual import contextual_reps
+from reps.softmax import (
+    bounded_step,
+    fit_weighted_logistic,
+    log_softmax,
+    mean_entropy,
+    mean_kl,
+    sample_categorical,
+)
 from tabletennis.errors import UsageError
 from tabletennis.io.files import atomic_write_text
+from tabletennis.physics.balls import Stimulus
 from tabletennis.physics.constants import HITTING_PLANE_X
-from tabletennis.policy.features import AFFINE_COLUMNS, StimulusFeatures, StimulusLike
+from tabletennis.policy.features import AFFINE_COLUMNS, StimulusFeatures
 
 POLICY_FORMAT = "tabletennis-gating-policy"
 POLICY_VERSION = 1
@@ -44,161 +51,6 @@ POLICY_VERSION = 1
 INITIAL_POLICIES = ("uniform", "distance")
 #: Default temperature (m²) of the distance-based prior: π(i | s) ∝ exp(−d_i(s)² / T).
 DEFAULT_TEMPERATURE = 0.01
-
-
-# ---------------------------------------------------------------------------------------------
-# Pure mathematics
-# ---------------------------------------------------------------------------------------------
-
-
-def log_softmax(logits: np.ndarray) -> np.ndarray:
-    """Row-wise log-softmax of (N, K) logits, stable for any magnitude."""
-    shifted = logits - logits.max(axis=1, keepdims=True)
-    return shifted - np.log(np.exp(shifted).sum(axis=1, keepdims=True))
-
-
-def gating_probabilities(weights: np.ndarray, phi: np.ndarray) -> np.ndarray:
-    """π(· | s_n) = softmax(W φ(s_n)) for every row of ``phi`` (N, D); returns (N, K)."""
-    return np.exp(log_softmax(phi @ weights.T))
-
-
-def chosen_statistics(
-    phi: np.ndarray, actions: np.ndarray, sample_weights: np.ndarray, n_actions: int
-) -> np.ndarray:
-    """C = Σ_n w_n e_{a_n} φ(s_n)ᵀ, shape (K, D): the part of the likelihood that is linear in W.
-
-    Σ_n w_n (W φ(s_n))_{a_n} = Σ(W ⊙ C), and C is the data side of the gradient.
-    """
-    n = len(actions)
-    select = csr_array((np.asarray(sample_weights, dtype=float), (actions, np.arange(n))),
-                       shape=(n_actions, n))  # fmt: skip
-    return np.asarray(select @ phi)
-
-
-def weighted_log_partition(
-    weights: np.ndarray, phi: np.ndarray, sample_weights: np.ndarray
-) -> tuple[float, np.ndarray]:
-    """Σ_n w_n log Σ_k exp((W φ(s_n))_k) and its gradient Σ_n w_n π(· | s_n) φ(s_n)ᵀ (K, D).
-
-    One matrix product each way and one ``exp`` over the (N, K) logits, in place.
-    """
-    z = phi @ weights.T
-    top = z.max(axis=1)
-    np.subtract(z, top[:, None], out=z)
-    np.exp(z, out=z)
-    total = z.sum(axis=1)
-    value = float(np.dot(sample_weights, top + np.log(total)))
-    z *= (sample_weights / total)[:, None]  # now w_n π(· | s_n)
-    return value, z.T @ phi
-
-
-def weighted_log_likelihood(
-    weights: np.ndarray, phi: np.ndarray, actions: np.ndarray, sample_weights: np.ndarray
-) -> tuple[float, np.ndarray]:
-    """Σ_n w_n log π(a_n | s_n) and its gradient with respect to W (K, D).
-
-    Args:
-        weights: W, shape (K, D).
-        phi: features, shape (N, D).
-        actions: chosen primitives a_n, shape (N,) int in [0, K).
-        sample_weights: w_n ≥ 0, shape (N,).
-
-    Returns:
-        The value and ∂/∂W = Σ_n w_n (e_{a_n} − π(· | s_n)) φ(s_n)ᵀ.
-    """
-    chosen = chosen_statistics(phi, actions, sample_weights, weights.shape[0])
-    log_partition, expected = weighted_log_partition(weights, phi, sample_weights)
-    return float(np.sum(weights * chosen)) - log_partition, chosen - expected
-
-
-def fit_weighted_logistic(
-    phi: np.ndarray,
-    actions: np.ndarray,
-    sample_weights: np.ndarray,
-    initial: np.ndarray,
-    *,
-    l2: float = 1e-3,
-    max_iter: int = 200,
-) -> np.ndarray:
-    """Weighted multinomial logistic regression for W, warm-started at and L2-tied to ``initial``.
-
-    Minimises −Σ_n w̃_n log π(a_n | s_n) + (l2 / 2) ‖W − W₀‖² with w̃ = w / Σ w (L-BFGS). The L2
-    term makes the problem strictly convex (softmax is invariant to adding one vector to every
-    row of W) and keeps primitives without weighted samples where the old policy had them. The
-    part of the likelihood linear in W (:func:`chosen_statistics`) is computed once.
-    """
-    total = float(np.sum(sample_weights))
-    if not total > 0:
-        raise UsageError("sample weights must have a positive sum")
-    w = np.asarray(sample_weights, dtype=float) / total
-    shape = initial.shape
-    chosen = chosen_statistics(phi, actions, w, shape[0])
-
-    def objective(flat: np.ndarray) -> tuple[float, np.ndarray]:
-        W = flat.reshape(shape)
-        log_partition, expected = weighted_log_partition(W, phi, w)
-        delta = W - initial
-        value = log_partition - float(np.sum(W * chosen)) + 0.5 * l2 * float(np.sum(delta * delta))
-        return value, (expected - chosen + l2 * delta).ravel()
-
-    result = minimize(
-        objective,
-        initial.ravel(),
-        jac=True,
-        method="L-BFGS-B",
-        options={"maxiter": max_iter, "gtol": 1e-9, "ftol": 1e-12},
-    )
-    return result.x.reshape(shape)
-
-
-def mean_kl(log_p_new: np.ndarray, log_p_old: np.ndarray) -> float:
-    """Mean over stimuli of KL(new ‖ old) = Σ_i π_new log(π_new / π_old), from log-probabilities."""
-    return float(np.mean(np.sum(np.exp(log_p_new) * (log_p_new - log_p_old), axis=1)))
-
-
-def mean_entropy(log_p: np.ndarray) -> float:
-    """Mean over stimuli of the entropy −Σ_i π log π (nats), from log-probabilities (N, K)."""
-    return float(np.mean(-np.sum(np.exp(log_p) * log_p, axis=1)))
-
-
-def bounded_step(
-    old: np.ndarray,
-    target: np.ndarray,
-    phi: np.ndarray,
-    epsilon: float,
-    *,
-    min_entropy: float | None = None,
-    iterations: int = 40,
-) -> tuple[np.ndarray, float]:
-    """The largest step W = old + α (target − old), α ∈ [0, 1], that keeps the gating in bounds.
-
-    The bounds: mean KL(π_W ‖ π_old) over the stimuli ``phi`` ≤ ε, and (optionally) mean entropy
-    of π_W ≥ ``min_entropy``. Along the line the KL is non-decreasing in α (its derivative is
-    α dᵀ Cov d ≥ 0 in the natural parameters), so bisection finds the boundary; α = 0 is always
-    feasible, and only feasible points are ever returned.
-
-    Returns:
-        The new W and the step α.
-    """
-    log_old = log_softmax(phi @ old.T)
-    direction = target - old
-
-    def feasible(alpha: float) -> bool:
-        log_new = log_softmax(phi @ (old + alpha * direction).T)
-        if mean_kl(log_new, log_old) > epsilon:
-            return False
-        return min_entropy is None or mean_entropy(log_new) >= min_entropy
-
-    if feasible(1.0):
-        return target.copy(), 1.0
-    lo, hi = 0.0, 1.0
-    for _ in range(iterations):
-        mid = 0.5 * (lo + hi)
-        if feasible(mid):
-            lo = mid
-        else:
-            hi = mid
-    return old + lo * direction, lo
 
 
 @dataclass(frozen=True)
@@ -271,8 +123,6 @@ def reps_gating_update(
     Returns:
         A ``GatingUpdate``.
     """
-    from reps.contextual import contextual_reps
-
     if not epsilon > 0 or not np.isfinite(epsilon):
         raise UsageError(f"epsilon must be a positive finite number, got {epsilon}")
     if entropy_loss is not None and not entropy_loss >= 0:
@@ -400,23 +250,23 @@ class GatingPolicy:
         """The same policy with new weights W."""
         return GatingPolicy(weights, self.features, self.library_fingerprint, self.name)
 
-    def phi(self, stimulus: StimulusLike) -> np.ndarray:
+    def phi(self, stimulus: Stimulus) -> np.ndarray:
         """Features φ(s) of a batch of stimuli, (N, D)."""
         return self.features(stimulus)
 
-    def log_probabilities(self, stimulus: StimulusLike) -> np.ndarray:
+    def log_probabilities(self, stimulus: Stimulus) -> np.ndarray:
         """Log-probabilities log π(· | s) for a batch of stimuli, (N, K)."""
         return log_softmax(self.phi(stimulus) @ self.weights.T)
 
-    def probabilities(self, stimulus: StimulusLike) -> np.ndarray:
+    def probabilities(self, stimulus: Stimulus) -> np.ndarray:
         """π(· | s) for a batch of stimuli, (N, K); every row sums to one."""
         return np.exp(self.log_probabilities(stimulus))
 
-    def sample(self, stimulus: StimulusLike, rng: np.random.Generator) -> np.ndarray:
+    def sample(self, stimulus: Stimulus, rng: np.random.Generator) -> np.ndarray:
         """Draw one primitive per stimulus, (N,) int; one uniform draw per stimulus from ``rng``."""
         return sample_categorical(self.probabilities(stimulus), rng)
 
-    def greedy(self, stimulus: StimulusLike) -> np.ndarray:
+    def greedy(self, stimulus: Stimulus) -> np.ndarray:
         """The most probable primitive per stimulus, (N,) int."""
         return np.argmax(self.log_probabilities(stimulus), axis=1)
 
@@ -488,14 +338,6 @@ class GatingPolicy:
         except json.JSONDecodeError:
             raise UsageError(f"policy file {path} is truncated or not JSON") from None
         return cls.from_dict(data, source=f"policy file {path}")
-
-
-def sample_categorical(probabilities: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """One index per row of (N, K) probabilities by inverse CDF, with N uniform draws."""
-    u = rng.random(probabilities.shape[0])
-    cdf = np.cumsum(probabilities, axis=1)
-    idx = np.sum(cdf < (u * cdf[:, -1])[:, None], axis=1)
-    return np.minimum(idx, probabilities.shape[1] - 1).astype(np.int64)
 
 
 def initial_policy(
