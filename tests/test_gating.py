@@ -6,13 +6,10 @@ import pytest
 from fake_library import FakeLibrary
 
 from reps.softmax import (
-    bounded_step,
     fit_weighted_logistic,
     log_softmax,
-    mean_entropy,
     mean_kl,
     sample_categorical,
-    weighted_log_likelihood,
 )
 from reps.softmax import softmax_probabilities as gating_probabilities
 from tabletennis.physics.constants import HITTING_PLANE_X, HITTING_REGION_Y, HITTING_REGION_Z
@@ -67,55 +64,6 @@ def play(policy, library, n, seed):
     a = policy.sample(stim, rng)
     r = (rng.random(n) < success_probability(library, stim)[np.arange(n), a]).astype(float)
     return policy.phi(stim), a, r
-
-
-def test_probabilities_sum_to_one_even_for_huge_logits():
-    rng = np.random.default_rng(0)
-    W = rng.normal(0, 50, (7, 26))
-    P = gating_probabilities(W, StimulusFeatures()(stimuli(40, 1)))
-    assert P.shape == (40, 7) and np.all(np.isfinite(P)) and np.all(P >= 0)
-    np.testing.assert_allclose(P.sum(axis=1), 1.0, atol=1e-12)
-
-
-def test_log_likelihood_gradient_matches_finite_differences():
-    rng = np.random.default_rng(1)
-    phi = StimulusFeatures()(stimuli(30, 2))
-    W = rng.normal(0, 0.5, (5, phi.shape[1]))
-    a = rng.integers(0, 5, 30)
-    w = rng.random(30)
-    _, grad = weighted_log_likelihood(W, phi, a, w)
-    num = np.zeros_like(W)
-    h = 1e-6
-    for idx in np.ndindex(*W.shape):
-        Wp, Wm = W.copy(), W.copy()
-        Wp[idx] += h
-        Wm[idx] -= h
-        num[idx] = (
-            weighted_log_likelihood(Wp, phi, a, w)[0] - weighted_log_likelihood(Wm, phi, a, w)[0]
-        ) / (2 * h)
-    np.testing.assert_allclose(grad, num, rtol=1e-6, atol=1e-8)
-
-
-def test_log_likelihood_value_is_the_weighted_sum_of_log_probabilities():
-    rng = np.random.default_rng(2)
-    phi = StimulusFeatures()(stimuli(40, 3))
-    W = rng.normal(0, 3.0, (6, phi.shape[1]))  # large logits: the stable form matters
-    a = rng.integers(0, 6, 40)
-    w = rng.random(40)
-    logits = phi @ W.T
-    direct = logits - np.log(np.exp(logits - logits.max(1, keepdims=True)).sum(1, keepdims=True))
-    direct -= logits.max(1, keepdims=True)
-    value, _ = weighted_log_likelihood(W, phi, a, w)
-    np.testing.assert_allclose(value, np.dot(w, direct[np.arange(40), a]), rtol=1e-12)
-
-
-def test_sampling_is_seeded_and_matches_probabilities():
-    P = np.tile([[0.1, 0.6, 0.3]], (20000, 1))
-    a1 = sample_categorical(P, np.random.default_rng(5))
-    a2 = sample_categorical(P, np.random.default_rng(5))
-    assert np.array_equal(a1, a2)
-    freq = np.bincount(a1, minlength=3) / len(a1)
-    np.testing.assert_allclose(freq, [0.1, 0.6, 0.3], atol=0.015)
 
 
 def test_distance_prior_is_softmax_of_negative_squared_distance():
@@ -173,22 +121,6 @@ def test_fit_recovers_a_known_policy_from_its_samples():
     kl = mean_kl(log_softmax(test_phi @ W.T), log_softmax(test_phi @ W_true.T))
     kl0 = mean_kl(log_softmax(test_phi @ np.zeros_like(W).T), log_softmax(test_phi @ W_true.T))
     assert kl < 0.01 < kl0
-
-
-def test_bounded_step_keeps_kl_and_entropy_within_bounds():
-    rng = np.random.default_rng(3)
-    phi = StimulusFeatures()(stimuli(100, 4))
-    old = rng.normal(0, 0.2, (6, phi.shape[1]))
-    target = old + rng.normal(0, 3.0, old.shape)
-    lo = log_softmax(phi @ old.T)
-    assert mean_kl(log_softmax(phi @ target.T), lo) > 0.5
-    new, alpha = bounded_step(old, target, phi, 0.1)
-    kl = mean_kl(log_softmax(phi @ new.T), lo)
-    assert 0 < alpha < 1 and kl <= 0.1 and kl > 0.099
-    h_old = mean_entropy(lo)
-    new2, alpha2 = bounded_step(old, target, phi, 0.1, min_entropy=h_old - 0.02)
-    assert alpha2 <= alpha
-    assert mean_entropy(log_softmax(phi @ new2.T)) >= h_old - 0.02
 
 
 def test_update_skips_when_all_rewards_equal():

@@ -34,7 +34,6 @@ writes; :func:`write_recording` writes states simulated elsewhere; :func:`summar
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import math
@@ -515,42 +514,6 @@ def write_recording(
     Returns:
         The summary of what was written (equal to ``summarize_recording(path)``).
     """
-    with atomic_output(path, suffix=".rrd") as tmp:
-        summary = _write_rrd(
-            tmp,
-            model,
-            states,
-            times,
-            outcomes,
-            probabilities=probabilities,
-            primitives=primitives,
-            label_names=label_names,
-            primitive_names=primitive_names,
-            seed=seed,
-            metadata=metadata,
-            ball_body=ball_body,
-            paddle_body=paddle_body,
-        )
-    return dataclasses.replace(summary, path=str(path))
-
-
-def _write_rrd(
-    path: str | Path,
-    model: mujoco.MjModel,
-    states: np.ndarray,
-    times: np.ndarray,
-    outcomes: OutcomesLike,
-    *,
-    probabilities: np.ndarray | None = None,
-    primitives: np.ndarray | None = None,
-    label_names: Mapping[int, str] | None = None,
-    primitive_names: Sequence[str] | None = None,
-    seed: int = 0,
-    metadata: Mapping[str, Any] | None = None,
-    ball_body: str = "ball",
-    paddle_body: str = "paddle",
-) -> RecordingSummary:
-    """The body of ``write_recording``: writes the file ``path`` in place."""
     states = np.asarray(states, dtype=np.float64)
     if states.ndim != 3:
         raise ValueError(f"states must be (episodes, frames, nstate), got shape {states.shape}")
@@ -583,122 +546,125 @@ def _write_rrd(
     span = max(float(np.ceil(np.nanmax(times[:, -1]) + 1e-9)), 1.0)
     start = span * np.arange(n)
 
-    rec = rr.RecordingStream(APPLICATION_ID, recording_id=_recording_id(seed, states))
-    rec.save(str(path), default_blueprint=default_blueprint())
-    rec.log(
-        ENTITY_INFO,
-        rr.AnyValues(
-            format=FORMAT, version=FORMAT_VERSION, episodes=n, span=span, metadata=meta_text
-        ),
-        static=True,
-    )
-    _log_scene(rec, model, layout)
+    with atomic_output(path, suffix=".rrd") as tmp:  # a complete file or the old one
+        rec = rr.RecordingStream(APPLICATION_ID, recording_id=_recording_id(seed, states))
+        rec.save(str(tmp), default_blueprint=default_blueprint())
+        rec.log(
+            ENTITY_INFO,
+            rr.AnyValues(
+                format=FORMAT, version=FORMAT_VERSION, episodes=n, span=span, metadata=meta_text
+            ),
+            static=True,
+        )
+        _log_scene(rec, model, layout)
 
-    # Every row carries its own (sim_time, episode): one send_columns per entity for all
-    # episodes, whole trajectories at once.
-    frame_index = [
-        rr.TimeColumn(SIM_TIME, duration=_ns((start[:, None] + times).ravel())),
-        rr.TimeColumn(EPISODE, sequence=np.repeat(np.arange(n, dtype=np.int64), t_kept)),
-    ]
-    _send(
-        rec,
-        ENTITY_BALL,
-        indexes=frame_index,
-        columns=rr.Points3D.columns(positions=position[:, :, 0].reshape(-1, 3)),
-    )
-    xyzw = wxyz_to_xyzw(quat_wxyz)
-    for j, entity in enumerate(layout.moving_paths, start=1):
+        # Every row carries its own (sim_time, episode): one send_columns per entity for all
+        # episodes, whole trajectories at once.
+        frame_index = [
+            rr.TimeColumn(SIM_TIME, duration=_ns((start[:, None] + times).ravel())),
+            rr.TimeColumn(EPISODE, sequence=np.repeat(np.arange(n, dtype=np.int64), t_kept)),
+        ]
         _send(
             rec,
-            entity,
+            ENTITY_BALL,
             indexes=frame_index,
-            columns=rr.Transform3D.columns(
-                translation=position[:, :, j].reshape(-1, 3),
-                quaternion=xyzw[:, :, j].reshape(-1, 4),
-            ),
+            columns=rr.Points3D.columns(positions=position[:, :, 0].reshape(-1, 3)),
         )
-    episode_index = [
-        rr.TimeColumn(SIM_TIME, duration=_ns(start)),
-        rr.TimeColumn(EPISODE, sequence=np.arange(n, dtype=np.int64)),
-    ]
-    _send(
-        rec,
-        ENTITY_TRAIL,
-        indexes=episode_index,
-        columns=rr.LineStrips3D.columns(
-            strips=list(position[:, :, 0]), colors=[[255, 140, 0]] * n, radii=[0.004] * n
-        ),
-    )
-    chosen_p = np.full(n, np.nan)
-    if probabilities is not None:
-        valid = (chosen >= 0) & (chosen < probabilities.shape[1])
-        chosen_p[valid] = probabilities[np.flatnonzero(valid), chosen[valid]]
-        for k in range(n):  # a BarChart row is one tensor: one call per episode
+        xyzw = wxyz_to_xyzw(quat_wxyz)
+        for j, entity in enumerate(layout.moving_paths, start=1):
             _send(
                 rec,
-                ENTITY_GATING,
-                indexes=[
-                    rr.TimeColumn(SIM_TIME, duration=_ns(start[k : k + 1])),
-                    rr.TimeColumn(EPISODE, sequence=[k]),
-                ],
-                columns=rr.BarChart.columns(values=probabilities[k]),
+                entity,
+                indexes=frame_index,
+                columns=rr.Transform3D.columns(
+                    translation=position[:, :, j].reshape(-1, 3),
+                    quaternion=xyzw[:, :, j].reshape(-1, 4),
+                ),
             )
-
-    events = [
-        _episode_events(
-            k,
-            times[k],
-            position[k, :, 0],
-            ball_velocity[k],
-            label_text[k],
-            hit_times[k],
-            landing[k],
-            int(chosen[k]),
-            chosen_p[k],
-            primitive_names,
-        )
-        for k in range(n)
-    ]
-    event_counts = np.array([len(e) for e in events], dtype=int)
-    flat = [e for episode_events in events for e in episode_events]
-    _send(
-        rec,
-        ENTITY_EVENTS,
-        indexes=[
-            rr.TimeColumn(
-                SIM_TIME,
-                duration=_ns(np.repeat(start, event_counts) + np.array([e[0] for e in flat])),
-            ),
-            rr.TimeColumn(EPISODE, sequence=np.repeat(np.arange(n, dtype=np.int64), event_counts)),
-        ],
-        columns=rr.TextLog.columns(text=[e[2] for e in flat], level=[e[1] for e in flat]),
-    )
-
-    duration = times[:, -1] - times[:, 0]
-    _send(
-        rec,
-        ENTITY_EPISODES,
-        indexes=[
+        episode_index = [
             rr.TimeColumn(SIM_TIME, duration=_ns(start)),
             rr.TimeColumn(EPISODE, sequence=np.arange(n, dtype=np.int64)),
-        ],
-        columns=rr.AnyValues.columns(
-            label=label_text,
-            label_code=labels.astype(np.int64),
-            hit_time=hit_times,
-            landing_x=landing[:, 0],
-            landing_y=landing[:, 1],
-            landing_z=landing[:, 2],
-            primitive=chosen.astype(np.int64),
-            probability=chosen_p,
-            frames=np.full(n, t_kept, dtype=np.int64),
-            duration=duration,
-            start_time=start,
-            events=event_counts.astype(np.int64),
-        ),
-    )
-    rec.flush()
-    rec.disconnect()
+        ]
+        _send(
+            rec,
+            ENTITY_TRAIL,
+            indexes=episode_index,
+            columns=rr.LineStrips3D.columns(
+                strips=list(position[:, :, 0]), colors=[[255, 140, 0]] * n, radii=[0.004] * n
+            ),
+        )
+        chosen_p = np.full(n, np.nan)
+        if probabilities is not None:
+            valid = (chosen >= 0) & (chosen < probabilities.shape[1])
+            chosen_p[valid] = probabilities[np.flatnonzero(valid), chosen[valid]]
+            for k in range(n):  # a BarChart row is one tensor: one call per episode
+                _send(
+                    rec,
+                    ENTITY_GATING,
+                    indexes=[
+                        rr.TimeColumn(SIM_TIME, duration=_ns(start[k : k + 1])),
+                        rr.TimeColumn(EPISODE, sequence=[k]),
+                    ],
+                    columns=rr.BarChart.columns(values=probabilities[k]),
+                )
+
+        events = [
+            _episode_events(
+                k,
+                times[k],
+                position[k, :, 0],
+                ball_velocity[k],
+                label_text[k],
+                hit_times[k],
+                landing[k],
+                int(chosen[k]),
+                chosen_p[k],
+                primitive_names,
+            )
+            for k in range(n)
+        ]
+        event_counts = np.array([len(e) for e in events], dtype=int)
+        flat = [e for episode_events in events for e in episode_events]
+        _send(
+            rec,
+            ENTITY_EVENTS,
+            indexes=[
+                rr.TimeColumn(
+                    SIM_TIME,
+                    duration=_ns(np.repeat(start, event_counts) + np.array([e[0] for e in flat])),
+                ),
+                rr.TimeColumn(
+                    EPISODE, sequence=np.repeat(np.arange(n, dtype=np.int64), event_counts)
+                ),
+            ],
+            columns=rr.TextLog.columns(text=[e[2] for e in flat], level=[e[1] for e in flat]),
+        )
+
+        duration = times[:, -1] - times[:, 0]
+        _send(
+            rec,
+            ENTITY_EPISODES,
+            indexes=[
+                rr.TimeColumn(SIM_TIME, duration=_ns(start)),
+                rr.TimeColumn(EPISODE, sequence=np.arange(n, dtype=np.int64)),
+            ],
+            columns=rr.AnyValues.columns(
+                label=label_text,
+                label_code=labels.astype(np.int64),
+                hit_time=hit_times,
+                landing_x=landing[:, 0],
+                landing_y=landing[:, 1],
+                landing_z=landing[:, 2],
+                primitive=chosen.astype(np.int64),
+                probability=chosen_p,
+                frames=np.full(n, t_kept, dtype=np.int64),
+                duration=duration,
+                start_time=start,
+                events=event_counts.astype(np.int64),
+            ),
+        )
+        rec.flush()
+        rec.disconnect()
     return RecordingSummary(
         path=str(path),
         episodes=n,
