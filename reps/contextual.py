@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from reps.dual import solve_dual
+from reps.dual import SPREAD_ROUNDING, solve_dual
 from reps.validation import (
     check_epsilon,
     check_finite_array,
@@ -74,11 +74,19 @@ def contextual_reps(
     q = check_sample_weights(sample_weights, returns.shape[0])
     # g(eta, nu) = the Bellman dual with base R and L = -(Phi - phi_bar) (see reps.dual).
     centred = -(features - q @ features)
-    solution = solve_dual(returns, centred, epsilon, q)
+    # Each column in its own unit (its largest magnitude): the weights do not depend on the
+    # features' scale, and features of 1e200 neither overflow L^T L nor give NaN weights.
+    # A column constant up to rounding (a bias column) is zero: its rounding is not rescaled.
+    column_scale = np.max(np.abs(centred), axis=0, initial=0.0)
+    magnitude = np.max(np.abs(features), axis=0, initial=0.0)
+    constant = ~(column_scale > SPREAD_ROUNDING * magnitude)
+    centred[:, constant] = 0.0
+    column_scale[constant] = 1.0
+    solution = solve_dual(returns, centred / column_scale, epsilon, q)
     return ContextualResult(
         weights=solution.weights,
         eta=solution.eta,
-        nu=solution.theta,
+        nu=solution.theta / column_scale,
         kl=solution.kl,
         success=solution.success,
     )

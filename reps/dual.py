@@ -171,7 +171,7 @@ def least_squares_theta(
         θ₀ (d,), zeros when d exceeds ``max_dimension``.
     """
     d = differences.shape[1]
-    if d > max_dimension:
+    if d > max_dimension or d == 0:
         return np.zeros(d)
     target = -(base - q @ base)
     if sp.issparse(differences):
@@ -230,15 +230,21 @@ class DualSolution:
     message: str
 
 
+#: Spread of the returns, relative to their mean, that is rounding rather than information:
+#: 64 float steps.
+SPREAD_ROUNDING = 64 * float(np.finfo(float).eps)
+
+
 def return_units(base: np.ndarray, q: np.ndarray) -> tuple[float, float]:
     """The shift m = q·base and unit s of the returns that :func:`solve_dual` solves in.
 
     s is the power of two nearest the spread max|base − m| of the Bellman rewards, so that the
     normalised rewards (base − m)/s lie within [−√2, √2] and dividing by s is exact (rewards of
     unit spread, such as 0/1 rewards, are solved exactly as given, up to the shift). When the
-    spread is at rounding level (≤ 1e-9 max(1, |m|): the rewards are constant) s is the power of
-    two nearest max(1, |m|) instead, which keeps the rounding noise negligible rather than
-    blowing it up to unit size.
+    spread is at rounding level (≤ ``SPREAD_ROUNDING`` max(1, |m|), a few float steps of m: the
+    rewards are constant) s is the power of two nearest max(1, |m|) instead, which keeps the
+    rounding noise negligible rather than blowing it up to unit size. (A spread of 0.05 on an
+    offset of 1e8 is millions of float steps: a real spread, solved as such.)
 
     Args:
         base: the parameter-free part of the Bellman errors (M,), finite.
@@ -249,7 +255,7 @@ def return_units(base: np.ndarray, q: np.ndarray) -> tuple[float, float]:
     """
     m = float(q @ base)
     half = float(np.max(np.abs(0.5 * base - 0.5 * m)))  # halved: no overflow near 1e308
-    if 2.0 * half <= 1e-9 * max(1.0, abs(m)):
+    if 2.0 * half <= SPREAD_ROUNDING * max(1.0, abs(m)):
         half = 0.5 * max(1.0, abs(m))
     # s = 2 * (the power of two nearest half), by ldexp: finite even for half near 1e308.
     mantissa, exponent = np.frexp(half)

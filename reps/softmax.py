@@ -253,6 +253,20 @@ def _log_probability_objective(
     return objective
 
 
+def check_actions(actions: Any, k: int) -> np.ndarray:
+    """``actions`` as an int array, or ``ValueError`` unless they index K = ``k`` actions."""
+    array = np.asarray(actions)
+    if array.size and not np.issubdtype(array.dtype, np.integer):
+        if not np.all(np.isfinite(array)) or np.any(array != np.round(array)):
+            raise ValueError("actions must be integer action indices")
+    array = array.astype(np.int64)
+    if array.size and (array.min() < 0 or array.max() >= k):
+        raise ValueError(
+            f"actions must be in [0, {k}) (one per row of W), got {array.min()}..{array.max()}"
+        )
+    return array
+
+
 def fit_weighted_logistic(
     phi: Any,
     actions: np.ndarray,
@@ -296,6 +310,9 @@ def fit_weighted_logistic(
         ValueError: if ``normalize`` and the weights do not have a positive sum, or on an
             unknown ``form``.
     """
+    if not (np.isfinite(l2) and l2 >= 0):
+        raise ValueError(f"l2 must be a finite number >= 0, got {l2}")
+    check_actions(actions, initial.shape[0])
     if normalize:
         total = float(np.sum(sample_weights))
         if not total > 0:
