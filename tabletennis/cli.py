@@ -4,18 +4,24 @@ Every sub-command has ``--help``, ``--seed`` and ``--json``. Bad input (a
 ``tabletennis.errors.UsageError``, or a file the system cannot open) is reported as one line on
 stderr with exit code 2. Anything else is a bug: it exits with code 1 and its traceback on
 stderr (never disguised as a usage error).
+
+Standard output that cannot take the output ends quietly: a broken pipe (``tabletennis evaluate
+--json | head -c 0``) exits with 0, as Unix tools do; a closed or unwritable one (``>&-``,
+``>/dev/full``) is one line on stderr and exit 2.
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
+import os
 import sys
 import traceback
 from collections.abc import Sequence
 
 from tabletennis.commands import evaluate, library, oracle, record, render, replay, train
 from tabletennis.commands._common import non_negative_int
-from tabletennis.errors import UsageError
+from tabletennis.errors import WARNINGS_LOGGER, StdoutError, UsageError
 
 #: The sub-command modules, in the order ``--help`` lists them.
 COMMANDS = (library, oracle, evaluate, train, record, replay, render)
@@ -57,12 +63,87 @@ def _input_error(exc: BaseException) -> str | None:
     return None
 
 
+class _GuardedStdout:
+    """Standard output whose failed writes raise ``StdoutError`` (a broken pipe stays itself)."""
+
+    def __init__(self, stream) -> None:
+        self._stream = stream
+
+    def _guard(self, method: str, *args):
+        try:
+            return getattr(self._stream, method)(*args)
+        except BrokenPipeError:
+            raise
+        except (OSError, ValueError) as exc:  # ValueError: the stream was closed
+            raise StdoutError(getattr(exc, "strerror", None) or str(exc)) from exc
+
+    def write(self, text: str) -> int:  # noqa: D102
+        return self._guard("write", text)
+
+    def flush(self) -> None:  # noqa: D102
+        self._guard("flush")
+
+    def __getattr__(self, name: str):
+        return getattr(self._stream, name)
+
+
+def _flush_stdout() -> None:
+    """Flush standard output; a failure becomes ``BrokenPipeError`` or ``StdoutError``."""
+    if sys.stdout is None:
+        return
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        raise
+    except (OSError, ValueError) as exc:  # ValueError: the stream was closed
+        raise StdoutError(getattr(exc, "strerror", None) or str(exc)) from exc
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's exit flush cannot fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):
+        pass
+    sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - lives until the exit
+
+
+def _show_warnings() -> None:
+    """Print ``tabletennis.errors.warn`` messages as one line each on stderr."""
+    logger = logging.getLogger(WARNINGS_LOGGER)
+    if not logger.handlers:
+        handler = logging.StreamHandler()  # sys.stderr at the time of each message
+        handler.setFormatter(logging.Formatter("tabletennis: warning: %(message)s"))
+        logger.addHandler(handler)
+        logger.propagate = False
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the process exit code."""
+    _show_warnings()
     parser = build_parser()
     args = parser.parse_args(argv)
+    if sys.stdout is None:  # started with stdout closed (``>&-``): found before any work
+        print(f"{parser.prog} {args.command}: error: standard output is closed", file=sys.stderr)
+        return EXIT_USAGE
+    real_stdout = sys.stdout
+    sys.stdout = _GuardedStdout(real_stdout)
     try:
-        return int(args._run(args) or EXIT_OK)
+        code = int(args._run(args) or EXIT_OK)
+        _flush_stdout()
+        return code
+    except BrokenPipeError:  # the reader went away: end quietly, as Unix tools do
+        _silence_stdout()
+        return EXIT_OK
+    except StdoutError as exc:
+        _silence_stdout()
+        print(
+            f"{parser.prog} {args.command}: error: cannot write to standard output: {exc}",
+            file=sys.stderr,
+        )
+        return EXIT_USAGE
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
@@ -78,6 +159,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_INTERNAL
         print(f"{parser.prog} {args.command}: error: {message}", file=sys.stderr)
         return EXIT_USAGE
+    finally:
+        if isinstance(sys.stdout, _GuardedStdout):
+            sys.stdout = real_stdout
 
 
 if __name__ == "__main__":

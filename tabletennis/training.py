@@ -13,15 +13,20 @@ gating), ``checkpoints/policy_KKKK.json`` (the gating after each iteration), ``c
 buffer; all randomness is a function of the seed and the iteration, so nothing else is needed),
 and ``learning_curve.png``. Every file is written atomically (temp file, fsync, rename), so a run
 killed at any moment resumes with ``resume=True`` and gives the same metrics as an uninterrupted
-run (timings aside).
+run (timings aside). ``checkpoint.json`` is written once before the first iteration too, so a
+folder with a run in it is always recognisable; it holds the run's options (``resume_config``
+rebuilds the configuration from it) and the sha256 of its input files (balls, library, initial
+policy), which a resume checks. While a run writes its folder it holds the folder's lock
+(``tabletennis.io.files.FolderLock``): a second writer is refused.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -33,8 +38,20 @@ from tabletennis.config import option
 from tabletennis.episodes import record_episodes
 from tabletennis.errors import UsageError
 from tabletennis.evaluation import DEFAULT_BATCH_SIZE, play_policy, wilson_interval
-from tabletennis.io.files import atomic_write_text, remove_stale_temporaries
+from tabletennis.io.files import (
+    FolderLock,
+    atomic_write_text,
+    check_writable_folder,
+    remove_stale_temporaries,
+)
 from tabletennis.io.plots import learning_curve
+from tabletennis.io.schema import (
+    parse_json,
+    require_array,
+    require_list,
+    require_mapping,
+    require_number,
+)
 from tabletennis.policy.gating import (
     DEFAULT_TEMPERATURE,
     GatingPolicy,
@@ -168,10 +185,21 @@ class TrainingConfig:
 
     def identity(self) -> dict[str, Any]:
         """The fields a resumed run must share with the run it continues."""
-        d = asdict(self)
-        for key in ("iterations", "out", "resume", "record_every", "record_episodes"):
+        d = self.options()
+        for key in RESUMABLE_CHANGES:
             d.pop(key)
         return d
+
+    def options(self) -> dict[str, Any]:
+        """The run's options as a checkpoint stores them (all fields but ``out``, ``resume``)."""
+        d = asdict(self)
+        d.pop("out")
+        d.pop("resume")
+        return d
+
+
+#: Options a resumed run may change: how far it goes and what it records on the way.
+RESUMABLE_CHANGES = ("iterations", "record_every", "record_episodes")
 
 
 @dataclass(frozen=True)
@@ -210,65 +238,167 @@ def _buffer_to_json(buffer: list[dict[str, np.ndarray]]) -> list[dict[str, list]
     return [{k: v.tolist() for k, v in entry.items()} for entry in buffer]
 
 
-def _buffer_from_json(data: list[dict[str, list]]) -> list[dict[str, np.ndarray]]:
+def _buffer_from_json(data: Any, source: str, dim: int) -> list[dict[str, np.ndarray]]:
+    """The re-use buffer of a checkpoint, every field checked (``UsageError`` naming it)."""
     out = []
-    for entry in data:
-        out.append(
-            {
-                "phi": np.asarray(entry["phi"], dtype=float),
-                "actions": np.asarray(entry["actions"], dtype=np.int64),
-                "reward": np.asarray(entry["reward"], dtype=float),
-                "log_prob": np.asarray(entry["log_prob"], dtype=float),
-            }
+    for i, entry in enumerate(require_list(data, "buffer", source)):
+        entry = require_mapping(entry, f"buffer[{i}]", source)
+        phi = require_array(entry.get("phi"), f"buffer[{i}].phi", source, (None, dim))
+        n = len(phi)
+        actions = require_array(
+            entry.get("actions"), f"buffer[{i}].actions", source, (n,), integer=True
         )
+        reward = require_array(entry.get("reward"), f"buffer[{i}].reward", source, (n,))
+        log_prob = require_array(entry.get("log_prob"), f"buffer[{i}].log_prob", source, (n,))
+        out.append({"phi": phi, "actions": actions, "reward": reward, "log_prob": log_prob})
     return out
 
 
-def _write_checkpoint(out: Path, config: TrainingConfig, state: _State) -> None:
+def file_fingerprint(path: str | Path) -> str:
+    """The sha256 of a file's content (hex)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def input_fingerprints(config: TrainingConfig) -> dict[str, str]:
+    """The sha256 of each input file of the run: balls file, library file, initial policy file."""
+    files = {
+        "balls_file": config.balls_file,
+        "library_file": config.library_file,
+        "init": config.init if config.init not in ("uniform", "distance") else None,
+    }
+    return {
+        key: file_fingerprint(path) for key, path in files.items() if path and Path(path).is_file()
+    }
+
+
+def _write_checkpoint(
+    out: Path, config: TrainingConfig, state: _State, inputs: dict[str, str]
+) -> None:
     doc = {
         "format": "tabletennis-training-checkpoint",
         "version": CHECKPOINT_VERSION,
-        "config": config.identity(),
+        "config": config.options(),
+        "inputs": inputs,
         "iteration": state.iteration,
         "policy": state.policy.to_dict(),
         "initial_policy": state.initial.to_dict(),
         "metrics": state.metrics,
         "buffer": _buffer_to_json(state.buffer),
     }
-    state.policy.save(out / "checkpoints" / f"policy_{state.iteration:04d}.json")
-    atomic_write_text(out / "metrics.jsonl", "".join(json.dumps(m) + "\n" for m in state.metrics))
+    if state.iteration > 0:  # the first checkpoint only marks the folder as a run's
+        state.policy.save(out / "checkpoints" / f"policy_{state.iteration:04d}.json")
+        atomic_write_text(
+            out / "metrics.jsonl", "".join(json.dumps(m) + "\n" for m in state.metrics)
+        )
     atomic_write_text(out / "checkpoint.json", json.dumps(doc) + "\n")
 
 
-def _read_checkpoint(out: Path, config: TrainingConfig) -> _State:
+def _checkpoint_document(out: Path) -> dict[str, Any]:
+    """The parsed ``checkpoint.json`` of ``out`` (format and version checked)."""
     path = out / "checkpoint.json"
+    if not out.is_dir():
+        raise UsageError(f"cannot resume {out}: no such folder")
+    if not path.is_file():
+        raise UsageError(f"cannot resume {out}: it holds no training run (no checkpoint.json)")
     try:
-        doc = json.loads(path.read_text())
+        doc = parse_json(path.read_text(), f"checkpoint {path}")
     except (json.JSONDecodeError, UnicodeDecodeError):
         raise UsageError(f"checkpoint {path} is truncated or not JSON") from None
     if not isinstance(doc, dict) or doc.get("format") != "tabletennis-training-checkpoint":
         raise UsageError(f"{path} is not a training checkpoint")
     if doc.get("version") != CHECKPOINT_VERSION:
         raise UsageError(f"checkpoint {path} has version {doc.get('version')!r}")
+    if not isinstance(doc.get("config"), dict):
+        raise UsageError(f"checkpoint {path} is malformed: missing or bad field 'config'")
+    return doc
+
+
+def _differences(saved: dict[str, Any], current: dict[str, Any]) -> list[str]:
+    """``name (run: X, now: Y)`` for each key whose value differs (missing keys: defaults)."""
+    defaults = {f.name: f.default for f in fields(TrainingConfig)}
+    current = json.loads(json.dumps(current))
+    out = []
+    for key in sorted(current):
+        was = saved.get(key, defaults.get(key))
+        if was != current[key]:
+            out.append(f"{key} (run: {was!r}, now: {current[key]!r})")
+    return out
+
+
+def resume_config(out: str | Path, given: dict[str, Any]) -> TrainingConfig:
+    """The configuration of the run in ``out``, with the options given again checked.
+
+    Args:
+        out: the run's folder.
+        given: the options given explicitly (by ``TrainingConfig`` field name); those a resume
+            may change (``RESUMABLE_CHANGES``) replace the run's, every other one must equal it.
+
+    Returns:
+        The run's ``TrainingConfig`` with ``resume=True``.
+
+    Raises:
+        UsageError: no run in ``out``, a damaged checkpoint, or an option that differs.
+    """
+    out = Path(out)
+    saved = _checkpoint_document(out)["config"]
+    known = {f.name for f in fields(TrainingConfig)} - {"out", "resume"}
+    options = {k: v for k, v in saved.items() if k in known}
+    fixed = {k: v for k, v in given.items() if k not in RESUMABLE_CHANGES}
+    diff = _differences(options, fixed)
+    if diff:
+        raise UsageError(f"cannot resume {out}: the run used different {'; '.join(diff)}")
     try:
-        saved = dict(doc["config"])
-        current = json.loads(json.dumps(config.identity()))
-        diff = sorted(k for k in set(saved) | set(current) if saved.get(k) != current.get(k))
+        return TrainingConfig(**(options | given | {"out": str(out), "resume": True}))
+    except TypeError as exc:
+        raise UsageError(f"checkpoint {out / 'checkpoint.json'} is malformed: {exc}") from None
+
+
+def _read_checkpoint(out: Path, config: TrainingConfig) -> _State:
+    path = out / "checkpoint.json"
+    doc = _checkpoint_document(out)
+    try:
+        diff = _differences(dict(doc["config"]), config.identity())
         if diff:
-            raise UsageError(f"cannot resume {out}: the run used different {', '.join(diff)}")
+            raise UsageError(f"cannot resume {out}: the run used different {'; '.join(diff)}")
+        inputs = doc.get("inputs", {})
+        for key, digest in sorted(input_fingerprints(config).items()):
+            if key in inputs and inputs[key] != digest:
+                raise UsageError(
+                    f"cannot resume {out}: the {key.replace('_', ' ')} "
+                    f"{getattr(config, key)} changed since the run started (its sha256 differs)"
+                )
+        source = f"checkpoint {path}"
+        iteration = int(require_number(doc.get("iteration"), "iteration", source, low=0,
+                                       integer=True))  # fmt: skip
+        policy = GatingPolicy.from_dict(doc.get("policy"), source=f"{source} (field 'policy')")
+        initial = GatingPolicy.from_dict(
+            doc.get("initial_policy"), source=f"{source} (field 'initial_policy')"
+        )
+        metrics = require_list(doc.get("metrics"), "metrics", source)
+        if len(metrics) != iteration or not all(
+            isinstance(m, dict) and m.get("iteration") == k for k, m in enumerate(metrics)
+        ):
+            raise UsageError(
+                f"{source} is malformed: field 'metrics' must hold one object per iteration "
+                f"({iteration}), numbered from 0"
+            )
         return _State(
-            iteration=int(doc["iteration"]),
-            policy=GatingPolicy.from_dict(doc["policy"], source=str(path)),
-            initial=GatingPolicy.from_dict(doc["initial_policy"], source=str(path)),
-            metrics=list(doc["metrics"]),
-            buffer=_buffer_from_json(doc["buffer"]),
+            iteration=iteration,
+            policy=policy,
+            initial=initial,
+            metrics=metrics,
+            buffer=_buffer_from_json(doc.get("buffer"), source, policy.features.dim),
         )
     except (KeyError, TypeError, AttributeError) as exc:
         raise UsageError(f"checkpoint {path} is malformed: missing or bad field {exc}") from None
 
 
 def _remove_stale_temporaries(out: Path) -> None:
-    """Delete the temporary files that a killed run left before their rename."""
+    """Delete the temporary files that a killed run left before their rename (only ours)."""
     for folder in (out, out / "checkpoints", out / "recordings"):
         remove_stale_temporaries(folder)
 
@@ -277,11 +407,16 @@ def _make_out_folder(out: Path) -> None:
     """Create the output folder (and its parents); ValueError when a file is in the way."""
     if out.exists() and not out.is_dir():
         raise UsageError(f"output folder {out} is a file")
+    blocking = next((p for p in out.parents if p.exists() and not p.is_dir()), None)
+    if blocking is not None:
+        raise UsageError(f"cannot create output folder {out}: {blocking} is a file")
+    check_writable_folder(out, f"output folder {out}")
     try:
         (out / "checkpoints").mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError):
         blocking = next((p for p in out.parents if p.exists() and not p.is_dir()), out)
         raise UsageError(f"cannot create output folder {out}: {blocking} is a file") from None
+    check_writable_folder(out / "checkpoints", f"output folder {out}")
 
 
 def _update_data(
@@ -344,18 +479,37 @@ def train(
     source = source or BallSource(config.launcher, config.balls_file)
     source.check()
     out = Path(config.out) if config.out else None
-    if out is not None:
-        _make_out_folder(out)  # before any work: a bad --out is found at once
+    if out is None:
+        return _train(config, library, source, progress, backend, None)
+    if config.resume:
+        _checkpoint_document(out)  # refuses a folder that holds no run before creating anything
+    _make_out_folder(out)  # before any work: a bad --out is found at once
+    with FolderLock(out, "training run"):
+        return _train(config, library, source, progress, backend, out)
+
+
+def _train(
+    config: TrainingConfig,
+    library: PrimitiveLibrary,
+    source: BallSource,
+    progress: Progress | None,
+    backend: Backend | None,
+    out: Path | None,
+) -> TrainingResult:
+    """``train`` once the output folder (if any) is locked."""
+    inputs = input_fingerprints(config)
     if out is not None and (out / "checkpoint.json").exists() and not config.resume:
         raise UsageError(f"{out} already holds a training run: pass --resume or another --out")
-    if out is not None and config.resume:
+    if out is not None:
         _remove_stale_temporaries(out)
-    if out is not None and config.resume and (out / "checkpoint.json").exists():
+    if out is not None and config.resume:
         state = _read_checkpoint(out, config)
         state.policy.check_library(library)
     else:
         policy = initial_policy(config.init, library, temperature=config.temperature)
         state = _State(0, policy, policy, [], [])
+        if out is not None:
+            _write_checkpoint(out, config, state, inputs)
     if progress is not None:
         progress(state.iteration, config.iterations, {})
 
@@ -422,9 +576,11 @@ def train(
         state.policy = state.policy.with_weights(update.weights)
         state.iteration = k + 1
         if out is not None:
-            _write_checkpoint(out, config, state)
+            # the recording first: a run killed while recording replays the iteration and
+            # records it again (a checkpointed iteration always has its recording)
             if config.record_every and k % config.record_every == 0:
                 _record(config, library, state.policy, k)
+            _write_checkpoint(out, config, state, inputs)
         if progress is not None:
             progress(state.iteration, config.iterations, {"success_rate": metrics["success_rate"]})
 

@@ -21,10 +21,12 @@ from pathlib import Path
 import pytest
 
 #: Runs ``cli.main`` in a forked child per request: a JSON object per line on stdin (``argv``,
-#: ``cwd``; optionally ``kill_after`` seconds, or ``kill_at_replace`` [k, "before" | "after"]: the
-#: child SIGKILLs itself at its k-th ``os.replace``, the last step of every atomic write), a JSON
-#: object {rc, out, err} per line on stdout (rc -9: killed). ``sys.argv[1]`` is code run first
-#: (e.g. to swap the simulator for a synthetic one in the children).
+#: ``cwd``; optionally ``kill_after`` seconds (with ``signal``, default SIGKILL), or
+#: ``kill_at_replace`` [k, "before" | "after"]: the child SIGKILLs itself at its k-th
+#: ``os.replace``, the last step of every atomic write; ``stdout``: "closed", "full" (/dev/full)
+#: or "broken" (a pipe whose reader is gone) instead of a file; ``env``: variables to set), a
+#: JSON object {rc, out, err} per line on stdout (rc -9: killed). ``sys.argv[1]`` is code run
+#: first (e.g. to swap the simulator for a synthetic one in the children).
 _FORK_SERVER = r"""
 import json, os, signal, sys, tempfile, time, traceback
 import tabletennis.cli as cli
@@ -59,6 +61,14 @@ for line in sys.stdin:
         for fd, path in ((1, out_path), (2, err_path)):
             handle = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
             os.dup2(handle, fd); os.close(handle)
+        os.environ.update(request.get("env", {}))
+        mode = request.get("stdout")
+        if mode == "closed":
+            os.close(1)
+        elif mode == "full":
+            handle = os.open("/dev/full", os.O_WRONLY); os.dup2(handle, 1); os.close(handle)
+        elif mode == "broken":
+            r, w = os.pipe(); os.close(r); os.dup2(w, 1); os.close(w)
         if request.get("kill_at_replace"):
             hook_replace(*request["kill_at_replace"])
         try:
@@ -76,7 +86,7 @@ for line in sys.stdin:
         if done:
             break
         if time.monotonic() >= deadline:
-            os.kill(pid, signal.SIGKILL)
+            os.kill(pid, getattr(signal, request.get("signal", "SIGKILL")))
             deadline = None
         else:
             time.sleep(0.002)
@@ -112,11 +122,20 @@ class ForkedCli:
     def __call__(self, argv: list[str], **options) -> tuple[int, str, str]:
         """Run ``tabletennis <argv>`` in a child; returns (exit code, stdout, stderr).
 
-        ``options``: ``kill_after`` (seconds) or ``kill_at_replace`` ([k, "before"|"after"]).
+        ``options``: ``kill_after`` (seconds, with ``signal``: a name, default "SIGKILL"),
+        ``kill_at_replace`` ([k, "before"|"after"]), ``stdout`` ("closed"|"full"|"broken").
         """
+        self.submit(argv, **options)
+        return self.result()
+
+    def submit(self, argv: list[str], **options) -> None:
+        """Start ``tabletennis <argv>`` in a child without waiting (then call ``result``)."""
         request = {"argv": argv, "cwd": str(self.cwd), **options}
         self.proc.stdin.write(json.dumps(request) + "\n")
         self.proc.stdin.flush()
+
+    def result(self) -> tuple[int, str, str]:
+        """Wait for the child that ``submit`` started: (exit code, stdout, stderr)."""
         reply = json.loads(self.proc.stdout.readline())
         return reply["rc"], reply["out"], reply["err"]
 
@@ -158,6 +177,61 @@ def _library_files(root: Path) -> None:
     (root / "lib_empty.json").write_text(json.dumps(doc | {"primitives": []}))
 
 
+def _hand_edited_files(root: Path) -> None:
+    """Hand-edited policy, ball, library and checkpoint files (issue 18, cause 5)."""
+    from tabletennis.primitives.library import DEFAULT_LIBRARY_PATH
+
+    doc = json.loads((root / "policy.json").read_text())
+    deep = "[" * 5000 + "]" * 5000
+    feats = doc["features"]
+    row, rows = len(doc["weights"][0]), len(doc["weights"])
+    edits = {
+        "pol_features_null": doc | {"features": None},
+        "pol_features_list": doc | {"features": [1, 2]},
+        "pol_grid_floats": doc | {"features": feats | {"grid": [5.0, 4.0]}},
+        "pol_y_range_short": doc | {"features": feats | {"y_range": [0.1]}},
+        "pol_centre_nan": doc | {"features": feats | {"velocity_centre": [float("nan"), 0, 0]}},
+        "pol_scale_inf": doc | {"features": feats | {"velocity_scale": [float("inf"), 1, 1]}},
+        "pol_weights_huge": doc | {"weights": [[1e308] * row] * rows},
+        "pol_weights_strings": doc | {"weights": [["1"] * row] * rows},
+    }  # fmt: skip
+    for name, edited in edits.items():
+        (root / f"{name}.json").write_text(json.dumps(edited))
+    (root / "pol_deep.json").write_text(json.dumps(doc)[:-1] + ', "x": ' + deep + "}")
+    fields = ("pos_x", "pos_y", "pos_z", "vel_x", "vel_y", "vel_z", "w_vel_x", "w_vel_y", "w_vel_z")
+    ball = dict.fromkeys(fields, 0.5)
+    (root / "balls_strings.json").write_text(json.dumps([ball | {"vel_x": "-3.0"}]))
+    (root / "balls_bool.json").write_text(json.dumps([ball | {"pos_z": True}]))
+    (root / "balls_deep.json").write_text(deep)
+    lib = json.loads(DEFAULT_LIBRARY_PATH.read_text())
+    (root / "lib_deep.json").write_text(json.dumps(lib)[:-1] + ', "x": ' + deep + "}")
+    bad_q = lib["primitives"][0] | {"q_hit": [0.0] * 6}
+    (root / "lib_short_q.json").write_text(json.dumps(lib | {"primitives": [bad_q]}))
+    nan_t = lib["primitives"][0] | {"hitting_time": float("nan")}
+    (root / "lib_nan_time.json").write_text(json.dumps(lib | {"primitives": [nan_t]}))
+    checkpoint = {"format": "tabletennis-training-checkpoint", "version": 1,
+                  "config": {}, "iteration": 1, "policy": doc, "initial_policy": doc,
+                  "metrics": {"iteration": 0}, "buffer": []}  # fmt: skip
+    for name, edited in (
+        ("ckpt_metrics_type", checkpoint),
+        ("ckpt_buffer_type", checkpoint | {"metrics": [{"iteration": 0}], "buffer": "x"}),
+        ("ckpt_iteration_text", checkpoint | {"iteration": "1"}),
+    ):
+        (root / name).mkdir()
+        (root / name / "checkpoint.json").write_text(json.dumps(edited))
+    (root / "ckpt_deep").mkdir()
+    (root / "ckpt_deep" / "checkpoint.json").write_text(deep)
+    (root / "not_a_run").mkdir()
+    (root / "not_a_run" / "notes.tmp").write_text("the user's\n")
+    (root / "loop").symlink_to("loop")  # a symlink loop
+    # a folder nobody may write: a read-only one for a user, /proc (not writable) for root
+    if os.geteuid() == 0:
+        (root / "ro_dir").symlink_to("/proc")
+    else:
+        (root / "ro_dir").mkdir()
+        (root / "ro_dir").chmod(0o555)
+
+
 def _ball_files(root: Path) -> None:
     fields = ("pos_x", "pos_y", "pos_z", "vel_x", "vel_y", "vel_z", "w_vel_x", "w_vel_y", "w_vel_z")
     ball = dict.fromkeys(fields, 0.5)
@@ -196,6 +270,7 @@ def workdir(tmp_path_factory):
     _policy_files(root)
     _library_files(root)
     _ball_files(root)
+    _hand_edited_files(root)
     for name, text in (
         ("ckpt_truncated", '{"format": "tabletennis-training-checkpoint", "vers'),
         ("ckpt_v9", '{"format": "tabletennis-training-checkpoint", "version": 9}'),
@@ -373,6 +448,86 @@ CASES = [
      r"--png a_file/x\.png: a_file is not a folder"),
     ("replay-foreign-rerun-file", ["replay", "foreign.rrd", "--summary"],
      r"not a table-tennis recording"),
+    # issue 18: hand-edited files (the field at fault named), bounded nesting, finite values
+    ("policy-features-null", ["evaluate", "--policy", "pol_features_null.json", *_EVAL],
+     r"pol_features_null\.json is malformed: field 'features' must be an object"),
+    ("policy-features-list", ["evaluate", "--policy", "pol_features_list.json", *_EVAL],
+     r"field 'features' must be an object"),
+    ("policy-grid-floats", ["evaluate", "--policy", "pol_grid_floats.json", *_EVAL],
+     r"field 'features\.grid' must hold integers"),
+    ("policy-y-range-short", ["evaluate", "--policy", "pol_y_range_short.json", *_EVAL],
+     r"field 'features\.y_range' must have 2 entries"),
+    ("policy-centre-nan", ["evaluate", "--policy", "pol_centre_nan.json", *_EVAL],
+     r"field 'features\.velocity_centre' contains NaN"),
+    ("policy-scale-inf", ["record", "--policy", "pol_scale_inf.json", "--out", "r8.rrd"],
+     r"field 'features\.velocity_scale' contains NaN or infinity"),
+    ("policy-weights-huge", ["evaluate", "--policy", "pol_weights_huge.json", *_EVAL],
+     r"field 'weights' has entries of magnitude over 1e\+100"),
+    ("policy-weights-strings", ["evaluate", "--policy", "pol_weights_strings.json", *_EVAL],
+     r"field 'weights' must hold numbers"),
+    ("policy-deeply-nested", ["evaluate", "--policy", "pol_deep.json", *_EVAL],
+     r"pol_deep\.json is malformed: nested deeper than 32"),
+    ("train-init-deeply-nested", ["train", "--init", "pol_deep.json", "--out", "t7", *_TRAIN],
+     r"nested deeper"),
+    ("balls-number-as-string", ["evaluate", "--balls", "balls_strings.json", *_EVAL],
+     r"ball state 0: field 'vel_x' is '-3\.0'.*numeric fields"),
+    ("balls-boolean", ["oracle", "--balls", "balls_bool.json", *_EVAL],
+     r"ball state 0: field 'pos_z' is True"),
+    ("balls-deeply-nested", ["evaluate", "--balls", "balls_deep.json", *_EVAL], r"nested deeper"),
+    ("library-deeply-nested", ["evaluate", "--library", "lib_deep.json", *_EVAL],
+     r"lib_deep\.json is malformed: nested deeper"),
+    ("library-short-q-hit", ["library", "--library", "lib_short_q.json"],
+     r"field 'q_hit' must have 7 entries"),
+    ("library-nan-time", ["evaluate", "--library", "lib_nan_time.json", *_EVAL],
+     r"field 'hitting_time' must be finite"),
+    ("resume-metrics-wrong-type", ["train", "--resume", "--out", "ckpt_metrics_type"],
+     r"field 'metrics' must be a list"),
+    ("resume-buffer-wrong-type", ["train", "--resume", "--out", "ckpt_buffer_type"],
+     r"field 'buffer' must be a list"),
+    ("resume-iteration-text", ["train", "--resume", "--out", "ckpt_iteration_text"],
+     r"field 'iteration' must be an integer"),
+    ("resume-deeply-nested", ["train", "--resume", "--out", "ckpt_deep"], r"nested deeper"),
+    # issue 18: --resume of a folder with no run
+    ("resume-no-such-folder", ["train", "--resume", "--out", "no_such_run_dir"],
+     r"cannot resume no_such_run_dir: no such folder"),
+    ("resume-not-a-run", ["train", "--resume", "--out", "not_a_run"],
+     r"cannot resume not_a_run: it holds no training run"),
+    # issue 18: outputs that cannot be written, found before the work
+    ("train-out-empty", ["train", "--out", "", *_TRAIN], r"--out: expected a path"),
+    ("record-out-empty", ["record", "--out", ""], r"--out: expected a path"),
+    ("render-out-empty", ["render", "--out", ""], r"--out: expected a path"),
+    ("library-out-empty", ["library", "--out", ""], r"--out: expected a path"),
+    ("record-png-not-png", ["record", "--out", "r9.rrd", "--png", "pic.txt"],
+     r"--png must be a \.png file, got pic\.txt"),
+    ("replay-png-not-png", ["replay", "real.rrd", "--png", "pic.txt"], r"--png must be a \.png"),
+    ("library-out-read-only", ["library", "--out", "ro_dir/l.json"],
+     r"cannot write --out ro_dir/l\.json: ro_dir: (Permission denied|Read-only|No such file)"),
+    ("train-out-read-only", ["train", "--out", "ro_dir/run", *_TRAIN],
+     r"cannot write output folder ro_dir/run: ro_dir"),
+    ("record-out-read-only", ["record", "--out", "ro_dir/x.rrd"], r"cannot write --out ro_dir"),
+    ("render-out-read-only", ["render", "--out", "ro_dir/x.png"], r"cannot write --out ro_dir"),
+    ("record-png-read-only", ["record", "--out", "r9.rrd", "--png", "ro_dir/x.png"],
+     r"cannot write --png ro_dir/x\.png"),
+    ("record-out-symlink-loop", ["record", "--out", "loop/x.rrd"],
+     r"cannot write --out loop/x\.rrd: Too many levels of symbolic links"),
+    ("train-out-symlink-loop", ["train", "--out", "loop/run", *_TRAIN], r"loop"),
+    ("record-out-device", ["record", "--out", "/dev/null"], r"/dev/null is not a regular file"),
+    # issue 18: sizes bounded before allocating, the limit in the message
+    ("record-episodes-huge", ["record", "--episodes", "10000000000", "--out", "r10.rrd"],
+     r"--episodes 10000000000 needs about .* GB of memory"),
+    ("render-huge", ["render", "--width", "100000", "--height", "100000", "--out", "h.png"],
+     r"--width: expected a positive integer of at most 8192"),
+    ("render-wide", ["render", "--width", "20000", "--height", "1", "--out", "h.png"],
+     r"--width: expected a positive integer of at most 8192"),
+    ("render-time-huge", ["render", "--time", "1e9", "--out", "h.png"],
+     r"--time: expected a number > 0 and at most 10"),
+    ("evaluate-threads-huge", ["evaluate", "--threads", "1000", "--episodes", "2"],
+     r"--threads: expected a positive integer of at most 128"),
+    # issue 18: options without effect in a combination
+    ("temperature-with-policy", ["evaluate", "--policy", "policy.json", "--temperature", "0.1",
+                                 *_EVAL], r"--temperature has no effect"),
+    ("with-success-alone", ["record", "--with-success", "--out", "r11.rrd"],
+     r"--with-success needs --first-failures"),
     # unknown command and options
     ("unknown-command", ["serve"], r"invalid choice: 'serve'"),
     ("unknown-option", ["evaluate", "--episodez", "3"], r"unrecognized arguments: --episodez"),

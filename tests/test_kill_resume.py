@@ -80,9 +80,9 @@ def check_checkpoint_files(out: Path, argv: list[str]) -> int:
         state = _read_checkpoint(out, config)  # what --resume reads
         done = state.iteration
         assert [m["iteration"] for m in state.metrics] == list(range(done))
-        assert (out / "checkpoints" / f"policy_{done:04d}.json").exists()
-        saved = GatingPolicy.load(out / "checkpoints" / f"policy_{done:04d}.json")
-        assert np.array_equal(saved.weights, state.policy.weights)
+        if done:  # the checkpoint written before the first iteration only marks the run
+            saved = GatingPolicy.load(out / "checkpoints" / f"policy_{done:04d}.json")
+            assert np.array_equal(saved.weights, state.policy.weights)
     if (out / "metrics.jsonl").exists():
         lines = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
         # metrics.jsonl is renamed into place just before checkpoint.json: one line ahead at most
@@ -107,6 +107,7 @@ def assert_same_run(out: Path, reference: Path) -> None:
     assert (out / "learning_curve.png").stat().st_size > 1000
     # the resumes removed the temporary files that kills left before a rename
     assert not list(out.rglob("*.tmp"))
+    assert not (out / ".tabletennis.lock").exists()  # the lock is cleared on exit
     assert all(p.stat().st_mode & 0o044 == 0o044 for p in out.rglob("*.json"))  # readable
 
 
@@ -137,7 +138,8 @@ def test_sigkill_at_random_atomic_writes_then_resume(bandit):
         # each iteration renames 3 files (its policy, metrics.jsonl, checkpoint.json)
         k = int(rng.integers(1, 9))
         when = str(rng.choice(["before", "after"]))
-        argv = train_argv(out, resume=cycle > 0)
+        # a run killed before its first checkpoint holds no run yet: start it again
+        argv = train_argv(out, resume=cycle > 0 and (out / "checkpoint.json").exists())
         rc, _, err = cli(argv, kill_at_replace=[k, when])
         if rc == 0:
             break
@@ -157,7 +159,8 @@ def test_sigkill_at_random_times_then_resume(bandit):
     out = root / "killed_at_times"
     kills, progress = 0, []
     for cycle in range(40):
-        argv = train_argv(out, resume=cycle > 0)
+        # a run killed before its first checkpoint holds no run yet: start it again
+        argv = train_argv(out, resume=cycle > 0 and (out / "checkpoint.json").exists())
         # 6 kills, each at a random moment of the start-up or of the iterations still to play
         # with their checkpoint writes (about 60% of a run; the figure at the end takes most of
         # the rest)

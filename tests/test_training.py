@@ -73,8 +73,8 @@ def test_resume_after_sigkill_mid_run(tmp_path):
         from test_training import run
         import tabletennis.training as t
         real = t._write_checkpoint
-        def write(out, config, state):
-            real(out, config, state)
+        def write(out, config, state, inputs):
+            real(out, config, state, inputs)
             if state.iteration == 2:
                 os.kill(os.getpid(), signal.SIGKILL)
         t._write_checkpoint = write

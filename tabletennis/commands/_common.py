@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -13,7 +14,8 @@ from tqdm import tqdm
 
 from tabletennis.backends import Backend, LocalBackend
 from tabletennis.config import OPTION
-from tabletennis.errors import UsageError
+from tabletennis.errors import StdoutError, UsageError
+from tabletennis.io.files import check_writable_folder
 from tabletennis.ray_backend import RayBackend
 
 
@@ -41,6 +43,53 @@ def non_negative_int(text: str) -> int:
     """An argparse type: an integer >= 0."""
     message = "expected an integer >= 0"
     return _number(text, int, lambda v: v >= 0, message, message + ", got {value}")
+
+
+def bounded_int(low: int, high: int, why: str = ""):
+    """An argparse type: an integer in [low, high]; the message names the limit (and ``why``)."""
+
+    def parse(text: str) -> int:
+        message = (
+            f"expected a positive integer of at most {high}{why}"
+            if low == 1
+            else f"expected an integer from {low} to {high}{why}"
+        )
+        return _number(text, int, lambda v: low <= v <= high, message, message + ", got {value}")
+
+    return parse
+
+
+def bounded_float(low: float, high: float, why: str = ""):
+    """An argparse type: a finite number in (low, high]; the message names the limit."""
+
+    def parse(text: str) -> float:
+        message = f"expected a number > {low:g} and at most {high:g}{why}"
+        return _number(text, float, lambda v: low < v <= high, message, message + ", got {text}")
+
+    return parse
+
+
+#: Most simulation threads (MuJoCo's thread pool holds at most 128).
+MAX_THREADS = 128
+
+
+def check_memory(needed: float, what: str, limit_hint: str) -> None:
+    """Raise ``UsageError`` before allocating when ``needed`` bytes exceed the available memory.
+
+    Args:
+        needed: estimated bytes.
+        what: what needs it (e.g. ``"--episodes 1000000"``).
+        limit_hint: the largest value that fits, for the message.
+    """
+    try:
+        available = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):  # not on this system: no check
+        return
+    if needed > available:
+        raise UsageError(
+            f"{what} needs about {needed / 1e9:.3g} GB of memory, {available / 1e9:.3g} GB are "
+            f"available ({limit_hint})"
+        )
 
 
 def non_negative_float(text: str) -> float:
@@ -82,13 +131,17 @@ def add_config_arguments(parser: argparse.ArgumentParser, config: type) -> None:
     """Add a ``--flag`` for every field of the dataclass ``config`` that declares an option.
 
     The flag is the field's name with dashes; its default, type and help come from the field
-    (``tabletennis.config.option``), so they are stated once. Booleans become switches.
+    (``tabletennis.config.option``), so they are stated once. Booleans become switches. An
+    option not given parses as None (the help still names the field's default), so
+    ``config_kwargs`` can tell the options given explicitly from the defaults.
     """
     for f, spec in _config_options(config):
         kind = spec["kind"] or _SIMPLE_TYPES[str(f.type)]
         flag = "--" + f.name.replace("_", "-")
         if kind is bool:
-            parser.add_argument(flag, action="store_true", dest=f.name, help=spec["help"])
+            parser.add_argument(
+                flag, action="store_true", dest=f.name, default=None, help=spec["help"]
+            )
             continue
         default = f.default
         default_text = "none" if default is None else f"{default:g}" if kind is float else default
@@ -96,15 +149,19 @@ def add_config_arguments(parser: argparse.ArgumentParser, config: type) -> None:
             flag,
             dest=f.name,
             type=_CHECKED.get((kind, spec["check"]), kind),
-            default=f.default,
+            default=None,
             metavar=spec["metavar"],
             help=f"{spec['help']} (default {default_text})",
         )
 
 
 def config_kwargs(config: type, args: argparse.Namespace) -> dict[str, Any]:
-    """The values of the options ``add_config_arguments(parser, config)`` added, by field name."""
-    return {f.name: getattr(args, f.name) for f, _ in _config_options(config)}
+    """The options ``add_config_arguments(parser, config)`` added that were given, by field name.
+
+    An option not given is left out (``config(**kwargs)`` then takes the field's default).
+    """
+    values = {f.name: getattr(args, f.name) for f, _ in _config_options(config)}
+    return {name: value for name, value in values.items() if value is not None}
 
 
 def add_ball_source_arguments(parser: argparse.ArgumentParser) -> None:
@@ -114,7 +171,7 @@ def add_ball_source_arguments(parser: argparse.ArgumentParser) -> None:
         "--launcher",
         default="default",
         metavar="PRESET",
-        help="launcher preset for the incoming balls (default: %(default)s; "
+        help="launcher preset for the incoming balls (default: default; "
         "see tabletennis.stimulus.launcher.PRESETS, 'rally' replays real rally balls)",
     )
     group.add_argument(
@@ -180,31 +237,67 @@ def add_threads_argument(parser: argparse.ArgumentParser) -> None:
     """Add ``--threads N`` (default: one per core)."""
     parser.add_argument(
         "--threads",
-        type=positive_int,
+        type=bounded_int(1, MAX_THREADS),
         default=None,
         help="simulation threads (default: one per core)",
     )
 
 
-def check_output_file(path: Path, option: str = "--out") -> None:
-    """Raise ValueError, before any work, unless ``path`` can be written as a file.
+def output_path(text: str) -> Path:
+    """An argparse type: a path to write (not empty: ``--out ""`` would mean this folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a path, got an empty one")
+    return Path(text)
 
-    A folder at ``path``, or a file where one of its parent folders should be, is an error.
+
+def check_output_file(path: Path, option: str = "--out", suffixes: tuple[str, ...] = ()) -> None:
+    """Raise ``UsageError``, before any work, unless ``path`` can be written as a file.
+
+    A folder at ``path``, a file where one of its parent folders should be, a wrong suffix, or a
+    folder where no file can be created (read-only, no permission, a symlink loop) is an error.
+
+    Args:
+        path: the output file.
+        option: the option that named it, for the message.
+        suffixes: the accepted suffixes (lower case, e.g. ``(".png",)``); empty: any.
     """
-    if path.is_dir():
+    if suffixes and path.suffix.lower() not in suffixes:
+        raise UsageError(f"{option} must be a {' or '.join(suffixes)} file, got {path}")
+    try:
+        is_dir = path.is_dir()
+        path.lstat()
+    except (FileNotFoundError, NotADirectoryError):
+        pass  # a file in the way of a parent folder is found below
+    except OSError as exc:  # a symlink loop, a name too long
+        raise UsageError(f"cannot write {option} {path}: {exc.strerror}") from None
+    if is_dir:
         raise UsageError(f"{option} {path} is a folder, not a file")
+    if path.exists() and not path.is_file():  # a device, a pipe: a rename would replace it
+        raise UsageError(f"{option} {path} is not a regular file (it would be replaced)")
     for ancestor in path.parents:
         if ancestor.exists():
             if not ancestor.is_dir():
                 raise UsageError(f"cannot write {option} {path}: {ancestor} is not a folder")
-            return
+            break
+    check_writable_folder(path.parent, f"{option} {path}")
 
 
 def print_json(obj: Any) -> None:
-    """Print one JSON object on stdout (and nothing else)."""
-    json.dump(obj, sys.stdout, sort_keys=False)
-    sys.stdout.write("\n")
-    sys.stdout.flush()
+    """Print one JSON object on stdout (and nothing else).
+
+    Raises:
+        BrokenPipeError: the reader went away (the command line ends quietly).
+        StdoutError: stdout is closed or its device is full.
+    """
+    if sys.stdout is None:
+        raise StdoutError("standard output is closed")
+    try:
+        sys.stdout.write(json.dumps(obj, sort_keys=False) + "\n")
+        sys.stdout.flush()
+    except BrokenPipeError:
+        raise
+    except (OSError, ValueError) as exc:  # ValueError: the stream was closed
+        raise StdoutError(getattr(exc, "strerror", None) or str(exc)) from exc
 
 
 def progress_bar(total: int, desc: str, unit: str = "episode", disable: bool = False):

@@ -23,6 +23,7 @@ from tabletennis.commands._common import (
     print_json,
     progress_bar,
 )
+from tabletennis.errors import UsageError
 from tabletennis.evaluation import DEFAULT_BATCH_SIZE, evaluate
 from tabletennis.policy.gating import DEFAULT_TEMPERATURE, GatingPolicy, initial_policy
 from tabletennis.primitives.library import PrimitiveLibrary, default_library, load_library
@@ -57,15 +58,20 @@ def load_policy(
 
     ``saved`` is the already loaded ``--policy`` file, if the caller read it first.
     """
+    temperature = getattr(args, "temperature", None)
+    init = getattr(args, "init", None) or "distance"
+    if temperature is not None and (
+        getattr(args, "policy", None) is not None or init != "distance"
+    ):
+        raise UsageError(
+            "--temperature has no effect here: it sets the distance prior (--init distance)"
+        )
     if saved is None and getattr(args, "policy", None) is not None:
         saved = GatingPolicy.load(args.policy)
     if saved is not None:
         saved.check_library(library)
         return saved
-    temperature = getattr(args, "temperature", None) or DEFAULT_TEMPERATURE
-    return initial_policy(
-        getattr(args, "init", None) or "distance", library, temperature=temperature
-    )
+    return initial_policy(init, library, temperature=temperature or DEFAULT_TEMPERATURE)
 
 
 def run(args: argparse.Namespace) -> int:

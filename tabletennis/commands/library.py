@@ -13,7 +13,12 @@ import argparse
 import logging
 from pathlib import Path
 
-from tabletennis.commands._common import check_output_file, print_json, progress_bar
+from tabletennis.commands._common import (
+    check_output_file,
+    output_path,
+    print_json,
+    progress_bar,
+)
 from tabletennis.errors import UsageError
 from tabletennis.primitives.library import DEFAULT_LIBRARY_PATH, generate_library, load_library
 
@@ -24,7 +29,10 @@ HELP = "build (--out FILE), inspect and save the library of striking primitives"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the library arguments."""
     parser.add_argument(
-        "--out", type=Path, metavar="FILE", help="generate a library from --seed and save it here"
+        "--out",
+        type=output_path,
+        metavar="FILE",
+        help="generate a library from --seed and save it here",
     )
     parser.add_argument(
         "--library",

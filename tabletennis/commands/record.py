@@ -21,7 +21,9 @@ from tabletennis.commands._common import (
     add_library_arguments,
     add_policy_arguments,
     add_threads_argument,
+    check_memory,
     check_output_file,
+    output_path,
     positive_int,
     print_json,
     progress_bar,
@@ -34,6 +36,7 @@ from tabletennis.evaluation import DEFAULT_BATCH_SIZE, play_policy
 from tabletennis.io import recording
 from tabletennis.io.episode_plot import save_episode_figure
 from tabletennis.physics.balls import IncomingBalls
+from tabletennis.physics.constants import EPISODE_STEPS
 from tabletennis.physics.outcomes import Outcome
 from tabletennis.primitives.library import PrimitiveLibrary, default_library, load_library
 from tabletennis.stimulus.source import BallSource
@@ -59,9 +62,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="with --first-failures, also record the first returned ball",
     )
-    parser.add_argument("--out", type=Path, required=True, metavar="FILE.rrd", help="output file")
     parser.add_argument(
-        "--png", type=Path, metavar="FILE.png", help="also draw the episodes from above and side"
+        "--out", type=output_path, required=True, metavar="FILE.rrd", help="output file"
+    )
+    parser.add_argument(
+        "--png",
+        type=output_path,
+        metavar="FILE.png",
+        help="also draw the episodes from above and side",
     )
     parser.add_argument(
         "--stride",
@@ -119,11 +127,42 @@ def _select_from_evaluation(args, library, policy, source, backend):
     return incoming, played.actions[picked], picked, played.label[picked]
 
 
+#: Copies of the kept physics states a recording holds in memory at once (the states, the
+#: bodies' trajectories computed from them, Rerun's columns).
+_STATE_COPIES = 3
+
+
+def recording_bytes(episodes: int, stride: int) -> float:
+    """Estimated peak memory (bytes) of recording ``episodes`` episodes every ``stride`` steps."""
+    import mujoco
+
+    from tabletennis.physics import scene
+
+    nstate = mujoco.mj_stateSize(scene.load_model("scene"), mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    frames = EPISODE_STEPS // stride + 1
+    return float(episodes) * frames * nstate * 8 * _STATE_COPIES
+
+
+def _check_size(args: argparse.Namespace, stride: int) -> None:
+    """Refuse, before any work, a recording that cannot fit in memory."""
+    if args.first_failures:
+        return  # at most one episode per outcome is recorded
+    per_episode = recording_bytes(1, stride)
+    check_memory(
+        per_episode * args.episodes,
+        f"recording --episodes {args.episodes}",
+        f"{per_episode / 1e6:.2g} MB per episode",
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     """Simulate, record and summarise; exit code 0."""
     check_output_file(args.out)
     if args.png is not None:
-        check_output_file(args.png, "--png")
+        check_output_file(args.png, "--png", suffixes=(".png",))
+    if args.with_success and not args.first_failures:
+        raise UsageError("--with-success needs --first-failures (it picks what they record)")
+    _check_size(args, args.stride or recording.DEFAULT_STATE_STRIDE)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     source = BallSource(
         launcher=args.launcher, balls_file=str(args.balls) if args.balls is not None else None

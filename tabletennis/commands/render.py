@@ -11,9 +11,10 @@ import argparse
 from pathlib import Path
 
 from tabletennis.commands._common import (
+    bounded_float,
+    bounded_int,
     check_output_file,
-    positive_float,
-    positive_int,
+    output_path,
     print_json,
 )
 from tabletennis.errors import UsageError
@@ -26,23 +27,30 @@ HELP = "render a picture of the scene (headless) to a PNG file"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``render``."""
-    parser.add_argument("--out", type=Path, required=True, metavar="FILE.png", help="output PNG")
-    parser.add_argument("--width", type=positive_int, default=1280, help="pixels (default 1280)")
-    parser.add_argument("--height", type=positive_int, default=720, help="pixels (default 720)")
+    parser.add_argument(
+        "--out", type=output_path, required=True, metavar="FILE.png", help="output PNG"
+    )
+    side = bounded_int(1, MAX_SIDE, " (the offscreen buffer's limit)")
+    parser.add_argument("--width", type=side, default=1280, help="pixels (default 1280)")
+    parser.add_argument("--height", type=side, default=720, help="pixels (default 720)")
     parser.add_argument(
         "--time",
-        type=positive_float,
+        type=bounded_float(0, MAX_TIME, " s: the ball has left the table long before"),
         default=0.45,
-        help="seconds after the launch of the serve shown (default 0.45)",
+        help=f"seconds after the launch of the serve shown (default 0.45, at most {MAX_TIME:g})",
     )
+
+
+#: Largest picture side (pixels): OpenGL offscreen buffers go to 8192 on most drivers.
+MAX_SIDE = 8192
+#: Latest moment shown (seconds after the launch).
+MAX_TIME = 10.0
 
 
 def run(args: argparse.Namespace) -> int:
     """Render and write the PNG; with ``--json`` print ``out``, ``width``, ``height``."""
     out: Path = args.out
-    if out.suffix.lower() != ".png":
-        raise UsageError(f"--out must be a .png file, got {out}")
-    check_output_file(out)
+    check_output_file(out, suffixes=(".png",))
     if out.parent and not out.parent.exists():
         raise UsageError(f"output directory {out.parent} does not exist")
     image = render_scene(args.width, args.height, args.seed, args.time)

@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import sys
 from pathlib import Path
 
-from tabletennis.commands._common import print_json
+from tabletennis.commands._common import check_output_file, output_path, print_json
 from tabletennis.io import recording
 from tabletennis.io.episode_plot import save_episode_figure
 
@@ -29,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--png",
-        type=Path,
+        type=output_path,
         metavar="FILE.png",
         help="also draw the episodes from above and the side",
     )
@@ -66,6 +68,7 @@ def format_summary(summary) -> str:
 def run(args: argparse.Namespace) -> int:
     """Open or summarise the recording; exit code 0, or 2 (via the CLI) for a bad file."""
     if args.png is not None:
+        check_output_file(args.png, "--png", suffixes=(".png",))
         paths = recording.read_episode_paths(args.file)
         summary = paths.summary
         save_episode_figure(
@@ -86,9 +89,16 @@ def run(args: argparse.Namespace) -> int:
         print_json(out)
         return 0
     if not args.summary and recording.has_display():
-        recording.open_in_viewer(args.file)
-        print(f"opened {args.file} in the Rerun viewer")
-        return 0
+        if recording.display_reachable():
+            recording.open_in_viewer(args.file)
+            print(f"opened {args.file} in the Rerun viewer")
+            return 0
+        display = os.environ.get("WAYLAND_DISPLAY") or os.environ.get("DISPLAY")
+        print(
+            f"tabletennis replay: warning: the display {display!r} cannot be reached; "
+            "printing the summary instead",
+            file=sys.stderr,
+        )
     print(format_summary(summary))
     if args.png is not None:
         print(f"wrote {args.png}")

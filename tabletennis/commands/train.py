@@ -9,7 +9,6 @@ and ``--entropy-loss`` switch on the remedies for premature convergence.
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from tabletennis.commands._common import (
     LazyBar,
@@ -20,38 +19,59 @@ from tabletennis.commands._common import (
     add_threads_argument,
     backend_from_args,
     config_kwargs,
+    output_path,
     print_json,
     progress_bar,
 )
-from tabletennis.training import TrainingConfig, train
+from tabletennis.training import TrainingConfig, resume_config, train
 
 NAME = "train"
 HELP = "train the gating network by REPS (metrics, checkpoints, learning curve, --resume)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the train arguments: the ``TrainingConfig`` options, then the shared ones."""
-    parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
-    parser.add_argument("--resume", action="store_true", help="continue the run in DIR")
+    """Add the train arguments: the ``TrainingConfig`` options, then the shared ones.
+
+    The options a resumed run takes from its checkpoint parse as None when not given (see
+    ``given_options``).
+    """
+    parser.add_argument(
+        "--out", type=output_path, required=True, metavar="DIR", help="output folder"
+    )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in DIR with its own options (options given again must agree)",
+    )
     add_config_arguments(parser, TrainingConfig)
     add_library_arguments(parser)
     add_ball_source_arguments(parser)
     add_threads_argument(parser)
     add_backend_arguments(parser)
+    parser.set_defaults(seed=None, launcher=None, no_generalize=None)
+
+
+def given_options(args: argparse.Namespace) -> dict:
+    """The ``TrainingConfig`` fields that the command line gave explicitly."""
+    given = config_kwargs(TrainingConfig, args)
+    if args.seed is not None:
+        given["seed"] = args.seed
+    if args.launcher is not None:
+        given["launcher"] = args.launcher
+    if args.balls is not None:
+        given["balls_file"] = str(args.balls)
+    if args.library is not None:
+        given["library_file"] = str(args.library)
+    if args.no_generalize:
+        given["generalize"] = False
+    return given
 
 
 def config_from_args(args: argparse.Namespace) -> TrainingConfig:
-    """The ``TrainingConfig`` of the parsed arguments."""
-    return TrainingConfig(
-        **config_kwargs(TrainingConfig, args),
-        out=str(args.out),
-        seed=args.seed,
-        launcher=args.launcher,
-        balls_file=str(args.balls) if args.balls else None,
-        library_file=str(args.library) if args.library else None,
-        generalize=not args.no_generalize,
-        resume=args.resume,
-    )
+    """The ``TrainingConfig`` of the parsed arguments (with ``--resume``: the run's own)."""
+    if args.resume:
+        return resume_config(args.out, given_options(args))
+    return TrainingConfig(**given_options(args), out=str(args.out))
 
 
 def run(args: argparse.Namespace) -> int:

@@ -935,6 +935,38 @@ def has_display(environ: Mapping[str, str] | None = None) -> bool:
     return bool(env.get("DISPLAY") or env.get("WAYLAND_DISPLAY"))
 
 
+def display_reachable(environ: Mapping[str, str] | None = None, timeout: float = 1.0) -> bool:
+    """Whether the display that ``DISPLAY`` / ``WAYLAND_DISPLAY`` names accepts a connection.
+
+    X11: the socket ``/tmp/.X11-unix/X<n>`` for a local display (``:n``), TCP port 6000 + n of
+    ``host:n``. Wayland: the socket ``$XDG_RUNTIME_DIR/$WAYLAND_DISPLAY``.
+    """
+    import os
+    import socket
+
+    env = os.environ if environ is None else environ
+    wayland = env.get("WAYLAND_DISPLAY")
+    if wayland:
+        runtime = env.get("XDG_RUNTIME_DIR", "")
+        if os.path.exists(wayland if wayland.startswith("/") else os.path.join(runtime, wayland)):
+            return True
+    display = env.get("DISPLAY", "")
+    host, _, rest = display.rpartition(":")
+    number = rest.split(".")[0]
+    if not number.isdigit():
+        return False
+    try:
+        if host in ("", "unix"):
+            with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as sock:
+                sock.settimeout(timeout)
+                sock.connect(f"/tmp/.X11-unix/X{number}")
+        else:
+            socket.create_connection((host, 6000 + int(number)), timeout=timeout).close()
+    except OSError:
+        return False
+    return True
+
+
 def viewer_command(path: str | Path) -> list[str]:
     """The command that opens ``path`` in the Rerun viewer shipped with ``rerun-sdk``."""
     import sys

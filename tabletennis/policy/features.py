@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from tabletennis.errors import UsageError
+from tabletennis.io.schema import require_array, require_number
 from tabletennis.physics.balls import Stimulus
 from tabletennis.physics.constants import HITTING_REGION_Y, HITTING_REGION_Z
 
@@ -51,6 +52,13 @@ class StimulusFeatures:
     velocity_scale: tuple[float, float, float] = (2.0, 1.5, 2.0)
 
     def __post_init__(self) -> None:
+        values = (*self.y_range, *self.z_range, self.width, *self.velocity_centre)
+        if not np.all(np.isfinite(np.array((*values, *self.velocity_scale), dtype=float))):
+            raise UsageError("feature ranges, width, velocity centre and scale must be finite")
+        if len(self.y_range) != 2 or len(self.z_range) != 2 or len(self.grid) != 2:
+            raise UsageError("feature ranges and the RBF grid need 2 entries each")
+        if len(self.velocity_centre) != 3 or len(self.velocity_scale) != 3:
+            raise UsageError("the velocity centre and scale need 3 entries each")
         if not (self.y_range[1] > self.y_range[0] and self.z_range[1] > self.z_range[0]):
             raise UsageError("feature ranges must be increasing intervals")
         if min(self.grid) < 2:
@@ -131,13 +139,28 @@ class StimulusFeatures:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> StimulusFeatures:
-        """Rebuild from ``to_dict`` output; raises ValueError for unknown or malformed keys."""
+    def from_dict(
+        cls, data: dict[str, Any], source: str = "feature description"
+    ) -> StimulusFeatures:
+        """Rebuild from ``to_dict`` output; ``UsageError`` naming a missing or malformed field."""
+        lengths = {"y_range": 2, "z_range": 2, "grid": 2, "velocity_centre": 3, "velocity_scale": 3}
+        unknown = sorted(set(data) - set(lengths) - {"width"})
+        if unknown:
+            raise UsageError(f"{source} is malformed: unknown feature field {unknown[0]!r}")
+        kwargs: dict[str, Any] = {}
+        for key, n in lengths.items():
+            if key in data:
+                field_name = f"features.{key}"
+                values = require_array(data[key], field_name, source, (n,), integer=key == "grid")
+                kwargs[key] = tuple(values.tolist())
+        if "width" in data:
+            kwargs["width"] = float(
+                require_number(data["width"], "features.width", source, positive=True)
+            )
         try:
-            kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
             return cls(**kwargs)
-        except TypeError as exc:
-            raise UsageError(f"malformed feature description: {exc}") from None
+        except UsageError as exc:
+            raise UsageError(f"{source} is malformed: {exc}") from None
 
 
 def _feature_matrix(state: np.ndarray, centres: np.ndarray, sigma: np.ndarray) -> np.ndarray:

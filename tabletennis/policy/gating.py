@@ -40,12 +40,15 @@ from reps.softmax import (
 )
 from tabletennis.errors import UsageError
 from tabletennis.io.files import atomic_write_text
+from tabletennis.io.schema import parse_json, require_array, require_mapping
 from tabletennis.physics.balls import Stimulus
 from tabletennis.physics.constants import HITTING_PLANE_X
 from tabletennis.policy.features import AFFINE_COLUMNS, StimulusFeatures
 
 POLICY_FORMAT = "tabletennis-gating-policy"
 POLICY_VERSION = 1
+#: Largest magnitude of a gating weight a file may hold (larger ones overflow the logits).
+MAX_WEIGHT = 1e100
 
 #: Names of the built-in initial policies (anything else is read as a policy file).
 INITIAL_POLICIES = ("uniform", "distance")
@@ -131,6 +134,10 @@ def reps_gating_update(
     actions = np.asarray(actions, dtype=np.int64)
     if not np.all(np.isfinite(rewards)):
         raise UsageError("rewards contain NaN or infinity")
+    if len(rewards) == 0:
+        raise UsageError("no samples: the batch of the gating update is empty")
+    if not (np.isfinite(l2) and l2 >= 0):
+        raise UsageError(f"l2 must be a finite number >= 0, got {l2}")
     cphi = phi if constraint_phi is None else constraint_phi
     log_old = log_softmax(cphi @ weights.T)
     h_old = mean_entropy(log_old)
@@ -150,7 +157,7 @@ def reps_gating_update(
             effective_samples=float(len(rewards)),
         )
 
-    if len(rewards) == 0 or np.ptp(rewards) == 0.0:
+    if np.ptp(rewards) == 0.0:
         return skip("all rewards equal")
     baseline = phi[:, AFFINE_COLUMNS] if baseline_features is None else baseline_features
     result = contextual_reps(rewards, baseline, epsilon, sample_weights=sample_weights)
@@ -311,12 +318,16 @@ class GatingPolicy:
                 f"{source} has policy file version {data.get('version')!r}, "
                 f"this program reads version {POLICY_VERSION}"
             )
-        try:
-            features = StimulusFeatures.from_dict(data["features"])
-            weights = np.asarray(data["weights"], dtype=float)
-            policy = cls(weights, features, str(data["library_fingerprint"]), str(data["name"]))
-        except (KeyError, TypeError) as exc:
-            raise UsageError(f"{source} is malformed: missing or bad field {exc}") from None
+        features = StimulusFeatures.from_dict(
+            require_mapping(data.get("features"), "features", source), source
+        )
+        weights = require_array(
+            data.get("weights"), "weights", source, (None, features.dim), max_abs=MAX_WEIGHT
+        )
+        for key in ("library_fingerprint", "name"):
+            if not isinstance(data.get(key), str):
+                raise UsageError(f"{source} is malformed: field {key!r} must be a string")
+        policy = cls(weights, features, data["library_fingerprint"], data["name"])
         if policy.num_primitives != data.get("num_primitives"):
             raise UsageError(f"{source} is malformed: weights do not match num_primitives")
         return policy
@@ -334,7 +345,7 @@ class GatingPolicy:
         except UnicodeDecodeError:
             raise UsageError(f"policy file {path} is not a text (JSON) file") from None
         try:
-            data = json.loads(text)
+            data = parse_json(text, f"policy file {path}")
         except json.JSONDecodeError:
             raise UsageError(f"policy file {path} is truncated or not JSON") from None
         return cls.from_dict(data, source=f"policy file {path}")

@@ -25,6 +25,7 @@ import numpy as np
 
 from tabletennis.errors import UsageError
 from tabletennis.io.files import atomic_write_text
+from tabletennis.io.schema import parse_json, require_array, require_list, require_number
 from tabletennis.physics.arm import HOME_QPOS, JOINT_LIMITS, VELOCITY_LIMITS
 from tabletennis.physics.constants import BALL_RADIUS, HITTING_PLANE_X, TIMESTEP
 from tabletennis.primitives.aiming import aim_return, default_target
@@ -90,30 +91,21 @@ class Primitive:
         return out
 
     @classmethod
-    def from_dict(cls, data: dict) -> Primitive:
-        """Inverse of :meth:`to_dict`; raises ``ValueError`` on a malformed entry."""
-        try:
-            arrays = {
-                key: np.asarray(data[key], dtype=float)
-                for key in (
-                    "hitting_point",
-                    "q_hit",
-                    "qd_hit",
-                    "ball_velocity",
-                    "normal",
-                    "paddle_velocity",
-                    "target",
-                )
-            }
-            prim = cls(
-                name=str(data["name"]),
-                stroke=str(data["stroke"]),
-                hitting_time=float(data["hitting_time"]),
-                return_time=float(data["return_time"]),
-                **arrays,
-            )
-        except (KeyError, TypeError) as exc:
-            raise UsageError(f"malformed primitive entry: {exc}") from None
+    def from_dict(cls, data: dict, source: str = "library") -> Primitive:
+        """Inverse of :meth:`to_dict`; ``UsageError`` naming a missing or malformed field."""
+        shapes = {"hitting_point": 3, "q_hit": 7, "qd_hit": 7, "ball_velocity": 3, "normal": 3,
+                  "paddle_velocity": 3, "target": None}  # fmt: skip
+        required = ("name", "stroke", "hitting_time", "return_time", *shapes)
+        if not isinstance(data, dict):
+            raise UsageError(f"malformed primitive entry in {source}: not an object")
+        missing = [key for key in required if key not in data]
+        if missing:
+            raise UsageError(f"malformed primitive entry in {source}: missing field {missing[0]!r}")
+        where = f"{source} (primitive {data['name']!r:.40})"
+        arrays = {key: require_array(data[key], key, where, (n,)) for key, n in shapes.items()}
+        times = {key: float(require_number(data[key], key, where, positive=True))
+                 for key in ("hitting_time", "return_time")}  # fmt: skip
+        prim = cls(name=str(data["name"]), stroke=str(data["stroke"]), **times, **arrays)
         if prim.stroke not in STROKES:
             raise UsageError(f"primitive {prim.name!r}: unknown stroke {prim.stroke!r}")
         if prim.q_hit.shape != (7,) or prim.qd_hit.shape != (7,):
@@ -211,7 +203,7 @@ def load_library(path: str | os.PathLike) -> PrimitiveLibrary:
     except UnicodeDecodeError:
         raise UsageError(f"{path}: not a library file (not JSON text)") from None
     try:
-        data = json.loads(text)
+        data = parse_json(text, str(path))
     except json.JSONDecodeError as exc:
         raise UsageError(
             f"{path}: not a valid library file (truncated or corrupted: {exc})"
@@ -222,7 +214,8 @@ def load_library(path: str | os.PathLike) -> PrimitiveLibrary:
         raise UsageError(
             f"{path}: library version {data.get('version')!r}, expected {LIBRARY_VERSION}"
         )
-    prims = tuple(Primitive.from_dict(p) for p in data.get("primitives", []))
+    entries = require_list(data.get("primitives", []), "primitives", str(path))
+    prims = tuple(Primitive.from_dict(p, str(path)) for p in entries)
     if not prims:
         raise UsageError(f"{path}: library has no primitives")
     rejected = tuple((str(a), str(b)) for a, b in data.get("rejected", []))

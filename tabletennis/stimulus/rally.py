@@ -18,8 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from tabletennis.errors import UsageError
+from tabletennis.errors import UsageError, warn
 from tabletennis.io.files import atomic_write_bytes
+from tabletennis.io.schema import is_json_number, parse_json
 from tabletennis.physics import scene
 from tabletennis.physics.balls import BallStates
 from tabletennis.physics.constants import MAX_ARRIVAL_TIME, TABLE_HEIGHT
@@ -62,20 +63,29 @@ def load_ball_states(path: str | os.PathLike) -> BallStates:
     """
     path = Path(path)
     try:
-        records = json.loads(path.read_text())
+        records = parse_json(path.read_text(), str(path))
     except json.JSONDecodeError as exc:
         raise UsageError(f"{path}: not a JSON file ({exc.msg} at line {exc.lineno})") from None
     except UnicodeDecodeError:
         raise UsageError(f"{path}: not a JSON text file") from None
     if not isinstance(records, list) or not records:
         raise UsageError(f"{path}: expected a non-empty JSON list of ball states")
-    try:
-        values = np.array([[float(r[f]) for f in _RALLY_FIELDS] for r in records])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise UsageError(
-            f"{path}: every ball state needs the numeric fields {', '.join(_RALLY_FIELDS)} "
-            f"({type(exc).__name__}: {exc})"
-        ) from None
+    for i, record in enumerate(records):
+        bad = (
+            "not an object"
+            if not isinstance(record, dict)
+            else next(
+                (f"field {f!r} is {record.get(f)!r:.40}" for f in _RALLY_FIELDS
+                 if not is_json_number(record.get(f))),
+                None,
+            )
+        )  # fmt: skip
+        if bad:
+            raise UsageError(
+                f"{path}: ball state {i}: {bad}; every ball state needs the numeric fields "
+                f"{', '.join(_RALLY_FIELDS)} (JSON numbers)"
+            )
+    values = np.array([[float(r[f]) for f in _RALLY_FIELDS] for r in records])
     if not np.isfinite(values).all():
         raise UsageError(f"{path}: ball states contain non-finite values")
     pos, vel, spin = values[:, 0:3], values[:, 3:6], values[:, 6:9]
@@ -129,8 +139,11 @@ def rally_pool(path: str) -> BallStates:
             buffer = io.BytesIO()
             np.save(buffer, keep)
             atomic_write_bytes(cache, buffer.getvalue())
-        except OSError:
-            pass
+        except OSError as exc:
+            warn(
+                f"cannot write the rally cache {exc.filename or cache} ({exc.strerror}): every "
+                "run with these balls simulates them all again (tens of seconds)"
+            )
     if not keep.any():
         raise UsageError(f"{path}: no ball bounces on the robot's half and reaches the plane")
     return balls.subset(keep)

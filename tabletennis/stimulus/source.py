@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tabletennis.errors import UsageError
+from tabletennis.errors import UsageError, warn
 from tabletennis.physics.balls import BallStates, IncomingBalls
 from tabletennis.stimulus.launcher import PRESETS, launch
 from tabletennis.stimulus.prediction import predict_hitting_plane
@@ -47,7 +47,13 @@ class BallSource:
         if self.balls_file:
             if not Path(self.balls_file).is_file():
                 raise UsageError(f"balls file {self.balls_file} does not exist")
-            _load_balls(str(self.balls_file))
+            balls = _load_balls(str(self.balls_file))
+            away = int(np.sum(~(balls.velocity[:, 0] > 0)))
+            if away:
+                warn(
+                    f"{away} of {len(balls.velocity)} balls in {self.balls_file} fly away from "
+                    "the robot (they count as misses)"
+                )
         elif self.launcher not in PRESETS:
             raise UsageError(
                 f"unknown launcher preset {self.launcher!r}; known: {', '.join(PRESETS)}"
