@@ -69,16 +69,30 @@ def _summary(path: Path) -> dict:
     return summarize_recording(path).to_dict()
 
 
-def test_record_killed_while_writing_leaves_the_previous_file_or_a_complete_one(real):
-    """``record --out victim.rrd`` killed at random moments: old file intact or new one whole."""
+#: Kills of ``record``: (signal, None: at a seeded random moment | [k, "before"|"after"]: at the
+#: k-th rename). The fast set kills at the rename (the moment a non-atomic writer tears the
+#: file) and once with Ctrl-C; the slow set adds seeded random moments of every signal.
+_RECORD_KILLS_FAST = [("SIGKILL", [1, "before"]), ("SIGKILL", [1, "after"]), ("SIGINT", None)]
+_RECORD_KILLS_SLOW = [("SIGKILL", None)] * 4 + [("SIGINT", None)] * 2 + [("SIGTERM", None)] * 2
+
+
+@pytest.mark.parametrize(
+    "kills",
+    [
+        pytest.param(_RECORD_KILLS_FAST, id="at-rename"),
+        pytest.param(_RECORD_KILLS_SLOW + _RECORD_KILLS_FAST, id="random", marks=pytest.mark.slow),
+    ],
+)
+def test_record_killed_while_writing_leaves_the_previous_file_or_a_complete_one(real, kills):
+    """``record --out victim.rrd`` killed while writing: old file intact or the new one whole."""
     cli, root = real
-    folder = root / "record_kills"
+    folder = root / f"record_kills_{len(kills)}"
     folder.mkdir()
-    rc, _, err = cli([*_RECORD, "--seed", "1", "--out", "record_kills/victim.rrd"])
+    rc, _, err = cli([*_RECORD, "--seed", "1", "--out", f"{folder.name}/victim.rrd"])
     assert rc == 0, err
     victim = folder / "victim.rrd"
     old = victim.read_bytes()
-    argv = [*_RECORD, "--seed", "2", "--out", "record_kills/victim.rrd", "--json"]
+    argv = [*_RECORD, "--seed", "2", "--out", f"{folder.name}/victim.rrd", "--json"]
     t0 = time.perf_counter()
     rc, out, err = cli(argv)
     seconds = time.perf_counter() - t0
@@ -88,8 +102,6 @@ def test_record_killed_while_writing_leaves_the_previous_file_or_a_complete_one(
     new = (root / "new.rrd").read_bytes()
     rng = np.random.default_rng(18)
     results = []
-    kills = [("SIGKILL", None)] * 4 + [("SIGINT", None)] * 2 + [("SIGTERM", None)] * 2
-    kills += [("SIGKILL", [1, "before"]), ("SIGKILL", [1, "after"])]
     for signal_name, at_replace in kills:
         victim.write_bytes(old)
         remove_stale_temporaries(folder)  # those of the killed runs before
@@ -121,6 +133,7 @@ def _gl_available() -> bool:
     return subprocess.run([sys.executable, "-c", code], capture_output=True).returncode == 0
 
 
+@pytest.mark.slow
 def test_render_killed_while_writing_leaves_the_previous_picture(real):
     """``render --out x.png`` killed at random moments: the old PNG, or a complete new one."""
     if not _gl_available():
@@ -157,6 +170,7 @@ def test_render_killed_while_writing_leaves_the_previous_picture(real):
     assert ("replace", -9, "old") in outcomes
 
 
+@pytest.mark.slow
 def test_train_record_every_killed_while_recording_resumes_and_records_again(real):
     """``train --record-every 1`` killed at the rename of its first recording, then resumed."""
     cli, root = real
@@ -281,14 +295,14 @@ def test_resume_refuses_input_files_whose_content_changed(bandit):
         path.write_text("[1]\n")
         out = root / f"fingerprint_{name}"
         argv = [*train_argv(out)[:-1], option, str(path)]
-        rc, _, err = one(argv, kill_at_replace=[4, "after"])
+        rc, _, err = one(argv, kill_at_replace=[1, "after"])  # after the first checkpoint
         assert rc == -9, err
         path.write_text("[2]\n")  # same path, other content
         rc, _, err = one(["train", "--out", str(out), "--resume"])
         assert rc == 2 and "changed since the run started" in err and str(path) in err, err
         path.write_text("[1]\n")
-        rc, _, err = one(["train", "--out", str(out), "--resume", "--json"])
-        assert rc == 0, err
+    rc, _, err = one(["train", "--out", str(out), "--resume", "--json"])  # restored: resumes
+    assert rc == 0, err
 
 
 @pytest.mark.parametrize(

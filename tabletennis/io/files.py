@@ -112,6 +112,22 @@ def atomic_output(path: str | os.PathLike, suffix: str = "") -> Iterator[Path]:
         raise
 
 
+def incomplete_write_error(path: str | os.PathLike, what: str) -> OSError:
+    """The ``OSError`` for a writer that reported no error but left an incomplete file.
+
+    (Rerun's file sink only logs its write errors.) ``ENOSPC`` when the folder's file system
+    is full, else ``EIO``; ``filename`` is ``path``.
+    """
+    path = Path(path)
+    try:
+        full = os.statvfs(path.parent).f_bavail == 0
+    except OSError:
+        full = False
+    if full:
+        return OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+    return OSError(errno.EIO, f"{what} could not be written completely", str(path))
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically."""
     with atomic_output(path) as tmp:
@@ -246,8 +262,12 @@ class FolderLock:
             if same:
                 break
             os.close(fd)
-        os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()}\n".encode())
+        try:
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()}\n".encode())
+        except OSError as exc:  # a full disk
+            os.close(fd)
+            raise _named(exc, self.path) from exc
         self._fd = fd
 
     def release(self) -> None:

@@ -34,13 +34,14 @@ writes; :func:`write_recording` writes states simulated elsewhere; :func:`summar
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
 import math
 import uuid
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -51,7 +52,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from tabletennis.errors import UsageError
-from tabletennis.io.files import atomic_output
+from tabletennis.io.files import atomic_output, incomplete_write_error
 from tabletennis.physics.constants import BALL_RADIUS, TABLE_HEIGHT, TABLE_LENGTH, TABLE_WIDTH
 from tabletennis.physics.outcomes import Outcome
 from tabletennis.physics.scene import ball_state_indices
@@ -478,6 +479,17 @@ def _recording_id(seed: int, states: np.ndarray) -> uuid.UUID:
     return uuid.UUID(bytes=digest.digest()[:16], version=4)
 
 
+@contextlib.contextmanager
+def _sink_errors(path: str | Path) -> Iterator[None]:
+    """Turn the ``RuntimeError`` of a Rerun file sink that failed to write into an ``OSError``."""
+    try:
+        yield
+    except RuntimeError as exc:
+        if "writ" not in str(exc).lower():  # not the file sink: a bug, keep it
+            raise
+        raise incomplete_write_error(path, "the recording") from exc
+
+
 def write_recording(
     path: str | Path,
     model: mujoco.MjModel,
@@ -515,7 +527,7 @@ def write_recording(
     Returns:
         The summary of what was written (equal to ``summarize_recording(path)``).
     """
-    with atomic_output(path, suffix=".rrd") as tmp:
+    with atomic_output(path, suffix=".rrd") as tmp, _sink_errors(path):
         summary = _write_rrd(
             tmp,
             model,
@@ -531,6 +543,14 @@ def write_recording(
             ball_body=ball_body,
             paddle_body=paddle_body,
         )
+        # Rerun only logs a failed write (a full disk): read the file back before it replaces
+        # anything, so an incomplete recording never gets the final name.
+        try:
+            complete = summarize_recording(tmp).episodes == summary.episodes
+        except (ValueError, OSError):
+            complete = False
+        if not complete:
+            raise incomplete_write_error(path, "the recording")
     return dataclasses.replace(summary, path=str(path))
 
 

@@ -1,7 +1,8 @@
 """Checks of the JSON files the project reads (policy, library, balls, checkpoint), in one place.
 
 A hand-edited file must fail with one line naming the file and the field at fault, never with a
-traceback deep in NumPy: ``parse_json`` bounds the nesting (no ``RecursionError``), and the
+traceback deep in NumPy: ``parse_json`` turns nesting too deep to parse into a usage error (no
+``RecursionError``; fields are then checked level by level to the depth they must have), and the
 ``require_*`` helpers check one field's type, shape and finiteness (JSON numbers only: a string
 ``"1.0"`` or ``true`` is not a number). Every failure is a ``tabletennis.errors.UsageError``.
 """
@@ -17,44 +18,17 @@ import numpy as np
 
 from tabletennis.errors import UsageError
 
-#: Deepest nesting of lists and objects accepted in a file (ours need 4).
-MAX_DEPTH = 32
-
-
-def _depth_ok(text: str, limit: int) -> bool:
-    """Whether no bracket nesting in ``text`` goes deeper than ``limit`` (strings skipped)."""
-    depth, in_string, escaped = 0, False, False
-    for ch in text:
-        if in_string:
-            if escaped:
-                escaped = False
-            elif ch == "\\":
-                escaped = True
-            elif ch == '"':
-                in_string = False
-        elif ch == '"':
-            in_string = True
-        elif ch in "[{":
-            depth += 1
-            if depth > limit:
-                return False
-        elif ch in "]}":
-            depth -= 1
-    return True
-
 
 def parse_json(text: str, source: str) -> Any:
-    """Parse JSON text whose nesting is at most ``MAX_DEPTH``.
+    """Parse JSON text; nesting deeper than the interpreter's recursion limit is bad input.
 
     Raises:
         json.JSONDecodeError: not JSON (the caller words its own message for that).
-        UsageError: nested deeper than ``MAX_DEPTH``.
+        UsageError: nested too deeply to parse (instead of ``RecursionError``).
     """
-    if text.count("[") + text.count("{") > MAX_DEPTH and not _depth_ok(text, MAX_DEPTH):
-        raise UsageError(f"{source} is malformed: nested deeper than {MAX_DEPTH} levels")
     try:
         return json.loads(text)
-    except RecursionError:  # pragma: no cover - the depth check comes first
+    except RecursionError:
         raise UsageError(f"{source} is malformed: nested too deeply") from None
 
 
