@@ -126,6 +126,7 @@ def test_bad_file_is_one_line_exit_2(rrd, tmp_path, kind, monkeypatch, capsys):
 def test_viewer_opens_where_there_is_a_display(rrd, monkeypatch, capsys):
     launched = []
     monkeypatch.setenv("DISPLAY", ":0")
+    monkeypatch.setattr(recording, "display_reachable", lambda *args, **kwargs: True)
     monkeypatch.setattr(subprocess, "Popen", lambda cmd, **kw: launched.append(cmd))
     assert cli.main(["replay", str(rrd)]) == 0
     assert launched == [recording.viewer_command(rrd)]
@@ -151,3 +152,18 @@ def test_display_detection():
     assert recording.has_display({"WAYLAND_DISPLAY": "wayland-0"})
     assert not recording.has_display({"DISPLAY": ""})
     assert not recording.has_display({})
+
+
+def test_display_reachability():
+    """A display counts only where something accepts a connection (issue 18)."""
+    import socket
+
+    assert not recording.display_reachable({"DISPLAY": ":97"})  # no X server
+    assert not recording.display_reachable({"DISPLAY": "nonsense"})
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen()
+        port = server.getsockname()[1]
+        if port < 6000:
+            pytest.skip("the free port is below X11's 6000")
+        assert recording.display_reachable({"DISPLAY": f"127.0.0.1:{port - 6000}"})
