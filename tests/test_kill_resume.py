@@ -210,7 +210,7 @@ def test_sigkill_real_simulator_cli_then_resume(tmp_path):
     rng = np.random.default_rng(3)
     out, kills = tmp_path / "killed", 0
     for cycle in range(20):
-        proc = start(out, cycle > 0)
+        proc = start(out, cycle > 0 and (out / "checkpoint.json").exists())
         if kills < 3:
             try:
                 proc.wait(timeout=float(rng.uniform(0.2, 0.6) * seconds))

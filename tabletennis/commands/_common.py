@@ -79,7 +79,7 @@ def check_memory(needed: float, what: str, limit_hint: str) -> None:
     Args:
         needed: estimated bytes.
         what: what needs it (e.g. ``"--episodes 1000000"``).
-        limit_hint: the largest value that fits, for the message.
+        limit_hint: what sets the need, for the message (e.g. the memory per episode).
     """
     try:
         available = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
