@@ -34,12 +34,13 @@ writes; :func:`write_recording` writes states simulated elsewhere; :func:`summar
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
 import uuid
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -50,7 +51,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from tabletennis.errors import UsageError
-from tabletennis.io.files import atomic_output
+from tabletennis.io.files import atomic_output, incomplete_write_error
 from tabletennis.physics.constants import BALL_RADIUS, TABLE_HEIGHT, TABLE_LENGTH, TABLE_WIDTH
 from tabletennis.physics.outcomes import Outcome
 from tabletennis.physics.scene import ball_state_indices
@@ -477,6 +478,17 @@ def _recording_id(seed: int, states: np.ndarray) -> uuid.UUID:
     return uuid.UUID(bytes=digest.digest()[:16], version=4)
 
 
+@contextlib.contextmanager
+def _sink_errors(path: str | Path) -> Iterator[None]:
+    """Turn the ``RuntimeError`` of a Rerun file sink that failed to write into an ``OSError``."""
+    try:
+        yield
+    except RuntimeError as exc:
+        if "writ" not in str(exc).lower():  # not the file sink: a bug, keep it
+            raise
+        raise incomplete_write_error(path, "the recording") from exc
+
+
 def write_recording(
     path: str | Path,
     model: mujoco.MjModel,
@@ -546,7 +558,7 @@ def write_recording(
     span = max(float(np.ceil(np.nanmax(times[:, -1]) + 1e-9)), 1.0)
     start = span * np.arange(n)
 
-    with atomic_output(path, suffix=".rrd") as tmp:  # a complete file or the old one
+    with atomic_output(path, suffix=".rrd") as tmp, _sink_errors(path):  # complete, or the old
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=_recording_id(seed, states))
         rec.save(str(tmp), default_blueprint=default_blueprint())
         rec.log(
@@ -665,6 +677,14 @@ def write_recording(
         )
         rec.flush()
         rec.disconnect()
+        # Rerun only logs a failed write (a full disk): read the file back before it replaces
+        # anything, so an incomplete recording never gets the final name.
+        try:
+            complete = summarize_recording(tmp).episodes == n
+        except (ValueError, OSError):
+            complete = False
+        if not complete:
+            raise incomplete_write_error(path, "the recording")
     return RecordingSummary(
         path=str(path),
         episodes=n,
@@ -899,6 +919,38 @@ def has_display(environ: Mapping[str, str] | None = None) -> bool:
 
     env = os.environ if environ is None else environ
     return bool(env.get("DISPLAY") or env.get("WAYLAND_DISPLAY"))
+
+
+def display_reachable(environ: Mapping[str, str] | None = None, timeout: float = 1.0) -> bool:
+    """Whether the display that ``DISPLAY`` / ``WAYLAND_DISPLAY`` names accepts a connection.
+
+    X11: the socket ``/tmp/.X11-unix/X<n>`` for a local display (``:n``), TCP port 6000 + n of
+    ``host:n``. Wayland: the socket ``$XDG_RUNTIME_DIR/$WAYLAND_DISPLAY``.
+    """
+    import os
+    import socket
+
+    env = os.environ if environ is None else environ
+    wayland = env.get("WAYLAND_DISPLAY")
+    if wayland:
+        runtime = env.get("XDG_RUNTIME_DIR", "")
+        if os.path.exists(wayland if wayland.startswith("/") else os.path.join(runtime, wayland)):
+            return True
+    display = env.get("DISPLAY", "")
+    host, _, rest = display.rpartition(":")
+    number = rest.split(".")[0]
+    if not number.isdigit():
+        return False
+    try:
+        if host in ("", "unix"):
+            with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as sock:
+                sock.settimeout(timeout)
+                sock.connect(f"/tmp/.X11-unix/X{number}")
+        else:
+            socket.create_connection((host, 6000 + int(number)), timeout=timeout).close()
+    except OSError:
+        return False
+    return True
 
 
 def viewer_command(path: str | Path) -> list[str]:
