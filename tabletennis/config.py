@@ -20,6 +20,7 @@ def option(
     check: str | None = None,
     metavar: str | None = None,
     kind: type | None = None,
+    choices: tuple[str, ...] | None = None,
 ) -> dict[str, Any]:
     """Field metadata that offers the field as a command-line option.
 
@@ -29,10 +30,13 @@ def option(
             a one-line usage error naming the flag).
         metavar: the value's name in ``--help``.
         kind: the value's type when the annotation does not say it simply (``float | None``).
+        choices: the values the option accepts (argparse ``choices``), if restricted.
 
     Returns:
         The metadata mapping for ``dataclasses.field(metadata=...)``.
     """
     if check not in (None, "positive", "non-negative"):
         raise ValueError(f"unknown check {check!r}")
-    return {OPTION: {"help": help, "check": check, "metavar": metavar, "kind": kind}}
+    return {
+        OPTION: {"help": help, "check": check, "metavar": metavar, "kind": kind, "choices": choices}
+    }

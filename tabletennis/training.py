@@ -1,8 +1,11 @@
-"""The REPS training loop of the gating network: iterations, metrics, checkpoints, resume.
+"""The training loop of the gating network: iterations, metrics, checkpoints, resume.
 
 Each iteration plays ``episodes_per_iteration`` episodes with the current gating (batch b of
 iteration k of a run with seed s draws from ``default_rng([s, k, b])``), turns returns into
-rewards (1 for a return), and applies ``tabletennis.policy.gating.reps_gating_update``. Optionally
+rewards (1 for a return), and applies the update of the learner ``method``
+(``tabletennis.policy.learners``: REPS by default, ``reps_gating_update``; REINFORCE, eNAC or
+Thompson sampling; a learner's own random draws come from ``default_rng([s, k, LEARNER_KEY])``
+and its state, e.g. the Thompson posterior, is part of the checkpoint). Optionally
 (the remedies for premature convergence) the entropy of the gating may fall by at most
 ``entropy_loss`` nats per update, and the samples of the last ``reuse`` iterations are re-used
 with (truncated) importance weights π_current(a | s) / π_behaviour(a | s).
@@ -35,11 +38,18 @@ from tabletennis.errors import UsageError
 from tabletennis.evaluation import DEFAULT_BATCH_SIZE, play_policy, wilson_interval
 from tabletennis.io.files import atomic_write_text, remove_stale_temporaries
 from tabletennis.io.plots import learning_curve
-from tabletennis.policy.gating import (
-    DEFAULT_TEMPERATURE,
-    GatingPolicy,
-    initial_policy,
-    reps_gating_update,
+from tabletennis.policy.gating import DEFAULT_TEMPERATURE, GatingPolicy, initial_policy
+from tabletennis.policy.learners import (
+    METHODS,
+    Batch,
+    EnacLearner,
+    Learner,
+    ReinforceLearner,
+    RepsLearner,
+    ThompsonLearner,
+    state_from_json,
+    state_to_json,
+    tuned_default,
 )
 from tabletennis.primitives.library import PrimitiveLibrary, default_library, load_library
 from tabletennis.stimulus.source import BallSource
@@ -49,6 +59,8 @@ CHECKPOINT_VERSION = 1
 IMPORTANCE_CLIP = 5.0
 #: Metrics that measure time; they differ between runs and are not part of the determinism.
 TIMING_KEYS = ("seconds", "episodes_per_second")
+#: Last entry of the seed key of a learner's own random draws (distinct from any batch index).
+LEARNER_KEY = 2_000_003
 
 Progress = Callable[[int, int, dict], None]
 
@@ -58,6 +70,7 @@ class TrainingConfig:
     """Configuration of a training run (validated on construction).
 
     Attributes:
+        method: the learner (``tabletennis.policy.learners.METHODS``).
         init: initial gating: 'uniform', 'distance' or a policy file.
         iterations: number of REPS iterations K.
         episodes_per_iteration: episodes M per iteration.
@@ -78,8 +91,21 @@ class TrainingConfig:
         record_every: record episodes into out/recordings every this many iterations (0: never).
         record_episodes: episodes per recording.
         resume: continue the run found in ``out``.
+        learning_rate: REINFORCE's step size α.
+        momentum: REINFORCE's momentum β.
+        natural_step: eNAC's normalised step η (½ δᵀ F δ = η²/2).
+        thompson_temperature: τ of the Thompson gating softmax(θ̃ φ / τ).
+        prior_precision: λ of the Thompson prior N(0, λ⁻¹ I).
+        noise_variance: σ² of the Thompson reward model.
+
+    The learners' meta-parameter defaults are ``tuned_default`` values, chosen by
+    ``scripts/tune_learners.py`` and recorded in ``tabletennis/policy/tuned_learners.json``.
     """
 
+    method: str = field(
+        default="reps",
+        metadata=option("the learner", metavar="NAME", choices=METHODS),
+    )
     init: str = field(
         default="distance",
         metadata=option("initial gating: uniform, distance or a policy file", metavar="NAME"),
@@ -138,6 +164,30 @@ class TrainingConfig:
     )
     record_episodes: int = 4
     resume: bool = False
+    learning_rate: float = field(
+        default=tuned_default("reinforce", "learning_rate"),
+        metadata=option("reinforce: step size", check="positive"),
+    )
+    momentum: float = field(
+        default=tuned_default("reinforce", "momentum"),
+        metadata=option("reinforce: momentum in [0, 1)", check="non-negative"),
+    )
+    natural_step: float = field(
+        default=tuned_default("enac", "step_size"),
+        metadata=option("enac: normalised natural step (1/2 dFd = step^2/2)", check="positive"),
+    )
+    thompson_temperature: float = field(
+        default=tuned_default("thompson", "temperature"),
+        metadata=option("thompson: temperature of the played gating", check="positive"),
+    )
+    prior_precision: float = field(
+        default=tuned_default("thompson", "prior_precision"),
+        metadata=option("thompson: prior precision", check="positive"),
+    )
+    noise_variance: float = field(
+        default=tuned_default("thompson", "noise_variance"),
+        metadata=option("thompson: reward noise variance", check="positive"),
+    )
 
     def __post_init__(self) -> None:
         if not (self.epsilon > 0 and np.isfinite(self.epsilon)):
@@ -153,10 +203,32 @@ class TrainingConfig:
             raise UsageError(f"temperature must be positive and finite, got {self.temperature}")
         if self.l2 < 0:
             raise UsageError(f"l2 must be >= 0, got {self.l2}")
+        if self.method not in METHODS:
+            raise UsageError(f"unknown method {self.method!r}; choose from {', '.join(METHODS)}")
+        if self.method != "reps" and self.label != "plain":
+            raise UsageError("entropy_loss, reuse and null_correction are REPS remedies")
+        self.learner()  # validates the learner's meta-parameters
+
+    def learner(self) -> Learner:
+        """The learner of ``method`` with this configuration's meta-parameters."""
+        if self.method == "reinforce":
+            return ReinforceLearner(self.learning_rate, self.momentum)
+        if self.method == "enac":
+            return EnacLearner(self.natural_step)
+        if self.method == "thompson":
+            return ThompsonLearner(
+                self.thompson_temperature, self.prior_precision, self.noise_variance
+            )
+        return RepsLearner(self.epsilon, self.l2, self.entropy_loss, self.null_correction)
 
     @property
-    def method(self) -> str:
-        """'plain' or a label of the remedies in use."""
+    def title(self) -> str:
+        """The method with its REPS variant, e.g. 'plain REPS', 'null+reuse2 REPS', 'enac'."""
+        return f"{self.label} REPS" if self.method == "reps" else self.method
+
+    @property
+    def label(self) -> str:
+        """'plain' or a label of the REPS remedies in use."""
         parts = []
         if self.entropy_loss is not None:
             parts.append(f"entropy{self.entropy_loss:g}")
@@ -167,7 +239,7 @@ class TrainingConfig:
         return "+".join(parts) or "plain"
 
     def identity(self) -> dict[str, Any]:
-        """The fields a resumed run must share with the run it continues."""
+        """The fields a resumed run must share with the run it continues (``method`` included)."""
         d = asdict(self)
         for key in ("iterations", "out", "resume", "record_every", "record_episodes"):
             d.pop(key)
@@ -198,6 +270,7 @@ class _State:
     initial: GatingPolicy
     metrics: list[dict[str, Any]]
     buffer: list[dict[str, np.ndarray]]
+    learner_state: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def _load_library(config: TrainingConfig) -> PrimitiveLibrary:
@@ -234,6 +307,7 @@ def _write_checkpoint(out: Path, config: TrainingConfig, state: _State) -> None:
         "initial_policy": state.initial.to_dict(),
         "metrics": state.metrics,
         "buffer": _buffer_to_json(state.buffer),
+        "learner_state": state_to_json(state.learner_state),
     }
     state.policy.save(out / "checkpoints" / f"policy_{state.iteration:04d}.json")
     atomic_write_text(out / "metrics.jsonl", "".join(json.dumps(m) + "\n" for m in state.metrics))
@@ -256,12 +330,15 @@ def _read_checkpoint(out: Path, config: TrainingConfig) -> _State:
         diff = sorted(k for k in set(saved) | set(current) if saved.get(k) != current.get(k))
         if diff:
             raise UsageError(f"cannot resume {out}: the run used different {', '.join(diff)}")
+        policy = GatingPolicy.from_dict(doc["policy"], source=str(path))
+        template = config.learner().initial_state(policy.weights)
         return _State(
             iteration=int(doc["iteration"]),
-            policy=GatingPolicy.from_dict(doc["policy"], source=str(path)),
+            policy=policy,
             initial=GatingPolicy.from_dict(doc["initial_policy"], source=str(path)),
             metrics=list(doc["metrics"]),
             buffer=_buffer_from_json(doc["buffer"]),
+            learner_state=state_from_json(doc.get("learner_state", {}), template),
         )
     except (KeyError, TypeError, AttributeError) as exc:
         raise UsageError(f"checkpoint {path} is malformed: missing or bad field {exc}") from None
@@ -328,7 +405,7 @@ def train(
     backend: Backend | None = None,
     source: BallSource | None = None,
 ) -> TrainingResult:
-    """Train the gating network by REPS as ``config`` says.
+    """Train the gating network by the learner ``config.method`` as ``config`` says.
 
     Args:
         config: the run's configuration.
@@ -341,6 +418,7 @@ def train(
         The ``TrainingResult``.
     """
     library = library if library is not None else _load_library(config)
+    learner = config.learner()
     source = source or BallSource(config.launcher, config.balls_file)
     source.check()
     out = Path(config.out) if config.out else None
@@ -355,7 +433,7 @@ def train(
         state.policy.check_library(library)
     else:
         policy = initial_policy(config.init, library, temperature=config.temperature)
-        state = _State(0, policy, policy, [], [])
+        state = _State(0, policy, policy, [], [], learner.initial_state(policy.weights))
     if progress is not None:
         progress(state.iteration, config.iterations, {})
 
@@ -383,17 +461,12 @@ def train(
         )
         state.buffer = state.buffer[-(config.reuse + 1) :]
         phi, actions, reward, q = _update_data(state, config)
-        update = reps_gating_update(
+        behaviour = np.concatenate([e["log_prob"] for e in state.buffer])
+        step = learner.update(
             state.policy.weights,
-            phi,
-            actions,
-            reward,
-            config.epsilon,
-            sample_weights=q,
-            constraint_phi=played.phi,
-            l2=config.l2,
-            entropy_loss=config.entropy_loss,
-            null_correction=config.null_correction,
+            state.learner_state,
+            Batch(phi, actions, reward, behaviour, sample_weights=q, constraint_phi=played.phi),
+            np.random.default_rng([config.seed, k, LEARNER_KEY]),
         )
         n = len(played.reward)
         successes = int(played.reward.sum())
@@ -403,23 +476,15 @@ def train(
             "episodes": n,
             "success_rate": successes / n,
             "ci95": list(wilson_interval(successes, n)),
-            "kl": update.reps_kl,
-            "eta": None if np.isnan(update.eta) else update.eta,
-            "entropy": update.entropy_before,
-            "entropy_after": update.entropy_after,
-            "gating_kl": update.gating_kl,
-            "fit_kl": update.fit_kl,
-            "step": update.step,
-            "effective_samples": update.effective_samples,
+            **step.diagnostics,
             "update_samples": len(reward),
-            "skipped": update.skipped,
-            "reason": update.reason,
             "outcomes": played.outcomes,
             "seconds": seconds,
             "episodes_per_second": n / played.seconds if played.seconds > 0 else None,
         }
         state.metrics.append(metrics)
-        state.policy = state.policy.with_weights(update.weights)
+        state.policy = state.policy.with_weights(step.weights)
+        state.learner_state = step.state
         state.iteration = k + 1
         if out is not None:
             _write_checkpoint(out, config, state)
@@ -428,11 +493,13 @@ def train(
         if progress is not None:
             progress(state.iteration, config.iterations, {"success_rate": metrics["success_rate"]})
 
+    final = state.policy.with_weights(
+        learner.final_weights(state.policy.weights, state.learner_state)
+    )
+    state.policy = replace(final, name=f"trained({state.initial.name}, {config.title})")
     if out is not None:
-        final = replace(state.policy, name=f"trained({state.initial.name}, {config.method})")
-        final.save(out / "policy.json")
-        learning_curve(state.metrics, out / "learning_curve.png", title=f"{config.method} REPS")
-        state.policy = final
+        state.policy.save(out / "policy.json")
+        learning_curve(state.metrics, out / "learning_curve.png", title=config.title)
     return TrainingResult(state.policy, state.initial, tuple(state.metrics), config.out)
 
 

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from reps.mdp import Transitions
+from reps.policy_gradient import minimum_variance_baseline
 from reps.softmax import softmax
 
 TUNED_PATH = Path(__file__).with_name("tuned_baselines.json")
@@ -82,7 +83,7 @@ def vanilla_gradient(policies: np.ndarray, transitions: Transitions) -> np.ndarr
     for i, values in enumerate((psi**2, psi**2 * q_hat, psi * q_hat, psi)):
         np.add.at(sums[i], index, values.reshape(R * N, A))
     s2, s2q, sq, s1 = sums
-    baseline = np.divide(s2q, s2, out=np.zeros_like(s2q), where=s2 > 0)
+    baseline = minimum_variance_baseline(s2, s2q)
     return (sq - baseline * s1) / N
 
 

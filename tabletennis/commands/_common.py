@@ -98,6 +98,7 @@ def add_config_arguments(parser: argparse.ArgumentParser, config: type) -> None:
             type=_CHECKED.get((kind, spec["check"]), kind),
             default=f.default,
             metavar=spec["metavar"],
+            choices=spec.get("choices"),
             help=f"{spec['help']} (default {default_text})",
         )
 

@@ -1,4 +1,4 @@
-"""``tabletennis train``: train the gating network by REPS from hit/miss rewards.
+"""``tabletennis train``: train the gating network from hit/miss rewards (``--method``).
 
 Writes DIR/metrics.jsonl (one line per iteration), DIR/policy.json (the final gating),
 DIR/checkpoints/policy_KKKK.json and DIR/checkpoint.json after every iteration, and
@@ -26,7 +26,7 @@ from tabletennis.commands._common import (
 from tabletennis.training import TrainingConfig, train
 
 NAME = "train"
-HELP = "train the gating network by REPS (metrics, checkpoints, learning curve, --resume)"
+HELP = "train the gating network (--method reps, reinforce, enac, thompson; --resume)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     m = result.metrics
     summary = {
         "out": str(args.out),
-        "method": config.method,
+        "method": config.title,
         "init": result.initial_policy.name,
         "iterations": len(m),
         "episodes_per_iteration": config.episodes_per_iteration,
@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
         print_json(summary)
         return 0
     print(
-        f"{summary['method']} REPS from {summary['init']}: success "
+        f"{summary['method']} from {summary['init']}: success "
         f"{summary['initial_success_rate']:.3f} -> {summary['final_success_rate']:.3f} "
         f"in {len(m)} iterations ({summary['seconds_per_iteration']:.1f} s per iteration)"
     )

@@ -54,7 +54,8 @@ def learning_curve(
     ax.set(xlabel="iteration", ylabel="success rate", ylim=(0, 1), title=title or "success")
     axes[1].plot(it, [m["entropy"] for m in metrics], marker=".")
     axes[1].set(xlabel="iteration", ylabel="mean gating entropy (nats)", title="entropy")
-    axes[2].plot(it, [m["kl"] for m in metrics], marker=".", label="REPS weights KL")
+    if all("kl" in m for m in metrics):  # REPS only: the KL of its sample weights
+        axes[2].plot(it, [m["kl"] for m in metrics], marker=".", label="REPS weights KL")
     axes[2].plot(it, [m["gating_kl"] for m in metrics], marker=".", label="gating KL(new‖old)")
     axes[2].set(xlabel="iteration", ylabel="KL (nats)", title="KL per update")
     axes[2].legend(fontsize=8)

@@ -1,0 +1,355 @@
+"""Learners of the gating π(i | s) = softmax(W φ(s)) from (φ, primitive, reward) batches.
+
+Every learner is a pure update ``(W, state, batch, rng) -> LearnerStep(W', state', diagnostics)``
+on the same gating (K primitives × D ``StimulusFeatures``) and the same batches of episodes; the
+``state`` is what the learner keeps besides W (a velocity, a posterior) as a dict of arrays, so a
+training checkpoint holds it. The methods (``METHODS``):
+
+- ``reps``: contextual episodic REPS, ``tabletennis.policy.gating.reps_gating_update`` (plain
+  and the remedies); both the REPS weights' KL and the gating's mean KL are ≤ ε.
+- ``reinforce``: episodic REINFORCE with the per-parameter minimum-variance baseline
+  (``reps.policy_gradient.reinforce_gradient``), W ← W + v, v ← β v + α g.
+- ``enac``: the episodic Natural Actor-Critic (``reps.policy_gradient.enac_gradient``): the
+  natural gradient w = F̂⁻¹ g from the sampled scores' Fisher (ridge-regularised), and the
+  normalised step δ = η w / √(wᵀ F w) with the gating's exact Fisher F on the batch's stimuli,
+  so that the quadratic KL estimate ½ δᵀ F δ is η²/2 every update.
+- ``thompson``: linear Thompson sampling over the primitives (``reps.bandits``): per-primitive
+  Bayesian linear regression of the reward on φ. Its gating for play is **one posterior draw
+  per iteration at a temperature**, W = θ̃ / τ, i.e. π(i | s) = softmax(θ̃ φ(s) / τ): the
+  probabilities (and the logged behaviour log-probabilities) are exact, and as τ → 0 this is
+  Thompson sampling with one draw per batch (a batched Thompson sampler, which explores less
+  within a batch than one draw per episode would). The first batch is played by the initial
+  gating; the prior mean is zero. The learned gating a run returns is the posterior mean at the
+  same temperature (``final_weights``).
+
+Meta-parameter defaults are the values chosen by ``scripts/tune_learners.py`` on the synthetic
+contextual bandit of the tests, recorded in ``tabletennis/policy/tuned_learners.json``
+(``tuned_default``).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from reps.bandits import LinearPosterior
+from reps.policy_gradient import (
+    enac_gradient,
+    fisher_quadratic,
+    natural_step,
+    reinforce_gradient,
+)
+from reps.softmax import log_softmax, mean_entropy, mean_kl
+from tabletennis.errors import UsageError
+from tabletennis.policy.gating import reps_gating_update
+
+#: The learners ``tabletennis train --method`` offers.
+METHODS = ("reps", "reinforce", "enac", "thompson")
+#: The tuning record whose chosen values are the meta-parameter defaults.
+TUNED_PATH = Path(__file__).with_name("tuned_learners.json")
+
+State = dict[str, np.ndarray]
+
+
+def tuned_default(method: str, name: str, path: Path = TUNED_PATH) -> float:
+    """The meta-parameter ``name`` of ``method`` chosen by ``scripts/tune_learners.py``."""
+    record = json.loads(Path(path).read_text())
+    try:
+        return float(record["chosen"][method][name])
+    except KeyError:
+        raise ValueError(f"no tuned value of {name!r} for {method!r} in {path}") from None
+
+
+@dataclass(frozen=True)
+class Batch:
+    """The samples of one update.
+
+    Attributes:
+        phi: features φ(s_n) (N, D).
+        actions: primitives played (N,).
+        rewards: rewards R_n (N,).
+        log_prob: behaviour log-probabilities log μ(a_n | s_n) (N,).
+        sample_weights: optional importance weights of re-used samples (REPS only).
+        constraint_phi: stimuli where the KL and entropy are measured (default ``phi``).
+    """
+
+    phi: np.ndarray = field(repr=False)
+    actions: np.ndarray = field(repr=False)
+    rewards: np.ndarray = field(repr=False)
+    log_prob: np.ndarray = field(repr=False)
+    sample_weights: np.ndarray | None = field(default=None, repr=False)
+    constraint_phi: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def stimuli(self) -> np.ndarray:
+        """The stimuli's features where the diagnostics are measured."""
+        return self.phi if self.constraint_phi is None else self.constraint_phi
+
+
+@dataclass(frozen=True)
+class LearnerStep:
+    """The result of one update.
+
+    Attributes:
+        weights: the W that plays the next iteration (K, D).
+        state: the learner's state after the update.
+        diagnostics: JSON-ready numbers for metrics.jsonl; every learner gives ``entropy``,
+            ``entropy_after``, ``gating_kl`` (mean KL(new ‖ old) on the batch's stimuli),
+            ``step``, ``skipped`` and ``reason``; REPS adds ``kl`` (its weights' KL), ``eta``...
+    """
+
+    weights: np.ndarray = field(repr=False)
+    state: State = field(repr=False)
+    diagnostics: dict[str, Any]
+
+
+class Learner(Protocol):
+    """What the training loop needs of a learner."""
+
+    name: str
+
+    def initial_state(self, weights: np.ndarray) -> State:
+        """The state before the first update."""
+        ...
+
+    def update(
+        self, weights: np.ndarray, state: State, batch: Batch, rng: np.random.Generator
+    ) -> LearnerStep:
+        """One update from a batch."""
+        ...
+
+    def final_weights(self, weights: np.ndarray, state: State) -> np.ndarray:
+        """The learned gating's W at the end of a run."""
+        ...
+
+
+def _policy_change(old: np.ndarray, new: np.ndarray, phi: np.ndarray) -> dict[str, float]:
+    log_old = log_softmax(phi @ old.T)
+    log_new = log_softmax(phi @ new.T)
+    return {
+        "entropy": mean_entropy(log_old),
+        "entropy_after": mean_entropy(log_new),
+        "gating_kl": mean_kl(log_new, log_old),
+    }
+
+
+@dataclass(frozen=True)
+class RepsLearner:
+    """Contextual episodic REPS (``reps_gating_update``); stateless."""
+
+    epsilon: float = 0.5
+    l2: float = 1e-3
+    entropy_loss: float | None = None
+    null_correction: bool = False
+    name: str = "reps"
+
+    def initial_state(self, weights: np.ndarray) -> State:  # noqa: D102
+        return {}
+
+    def update(  # noqa: D102
+        self, weights: np.ndarray, state: State, batch: Batch, rng: np.random.Generator
+    ) -> LearnerStep:
+        u = reps_gating_update(
+            weights,
+            batch.phi,
+            batch.actions,
+            batch.rewards,
+            self.epsilon,
+            sample_weights=batch.sample_weights,
+            constraint_phi=batch.constraint_phi,
+            l2=self.l2,
+            entropy_loss=self.entropy_loss,
+            null_correction=self.null_correction,
+        )
+        diagnostics = {
+            "kl": u.reps_kl,
+            "eta": None if np.isnan(u.eta) else u.eta,
+            "entropy": u.entropy_before,
+            "entropy_after": u.entropy_after,
+            "gating_kl": u.gating_kl,
+            "fit_kl": u.fit_kl,
+            "step": u.step,
+            "effective_samples": u.effective_samples,
+            "skipped": u.skipped,
+            "reason": u.reason,
+        }
+        return LearnerStep(u.weights, {}, diagnostics)
+
+    def final_weights(self, weights: np.ndarray, state: State) -> np.ndarray:  # noqa: D102
+        return weights
+
+
+def reinforce_update(
+    weights: np.ndarray,
+    velocity: np.ndarray,
+    batch: Batch,
+    learning_rate: float,
+    momentum: float,
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """One REINFORCE step: v' = β v + α g, W' = W + v'; returns (W', v', ‖g‖)."""
+    g = reinforce_gradient(weights, batch.phi, batch.actions, batch.rewards, batch.log_prob)
+    new_velocity = momentum * velocity + learning_rate * g.direction
+    return weights + new_velocity, new_velocity, g.norm
+
+
+@dataclass(frozen=True)
+class ReinforceLearner:
+    """Episodic REINFORCE with the minimum-variance baseline and momentum; state: velocity."""
+
+    learning_rate: float
+    momentum: float = 0.0
+    name: str = "reinforce"
+
+    def __post_init__(self) -> None:
+        if not (self.learning_rate > 0 and np.isfinite(self.learning_rate)):
+            raise UsageError(f"learning rate must be > 0, got {self.learning_rate}")
+        if not 0.0 <= self.momentum < 1.0:
+            raise UsageError(f"momentum must be in [0, 1), got {self.momentum}")
+
+    def initial_state(self, weights: np.ndarray) -> State:  # noqa: D102
+        return {"velocity": np.zeros_like(weights)}
+
+    def update(  # noqa: D102
+        self, weights: np.ndarray, state: State, batch: Batch, rng: np.random.Generator
+    ) -> LearnerStep:
+        new, velocity, norm = reinforce_update(
+            weights, state["velocity"], batch, self.learning_rate, self.momentum
+        )
+        diagnostics = _policy_change(weights, new, batch.stimuli)
+        diagnostics |= {
+            "gradient_norm": norm,
+            "step": float(np.linalg.norm(new - weights)),
+            "skipped": False,
+            "reason": "",
+        }
+        return LearnerStep(new, {"velocity": velocity}, diagnostics)
+
+    def final_weights(self, weights: np.ndarray, state: State) -> np.ndarray:  # noqa: D102
+        return weights
+
+
+def enac_update(
+    weights: np.ndarray, batch: Batch, step_size: float, ridge: float
+) -> tuple[np.ndarray, float, float]:
+    """One eNAC step W' = W + η w / √(wᵀ F w); returns (W', ½ δᵀ F δ, ‖w‖).
+
+    w is eNAC's regression estimate; F, for the step's length, is the gating's exact Fisher on
+    the batch's stimuli, so ½ δᵀ F δ = η²/2 is the second-order estimate of the mean KL.
+    """
+    g = enac_gradient(weights, batch.phi, batch.actions, batch.rewards, batch.log_prob, ridge)
+    curvature = fisher_quadratic(weights, batch.stimuli, g.direction)
+    delta = natural_step(g.direction, curvature, step_size)
+    return weights + delta, 0.5 * fisher_quadratic(weights, batch.stimuli, delta), g.norm
+
+
+@dataclass(frozen=True)
+class EnacLearner:
+    """The episodic Natural Actor-Critic with the normalised natural step; stateless."""
+
+    step_size: float
+    ridge: float = 1e-2
+    name: str = "enac"
+
+    def __post_init__(self) -> None:
+        if not (self.step_size > 0 and np.isfinite(self.step_size)):
+            raise UsageError(f"natural step size must be > 0, got {self.step_size}")
+
+    def initial_state(self, weights: np.ndarray) -> State:  # noqa: D102
+        return {}
+
+    def update(  # noqa: D102
+        self, weights: np.ndarray, state: State, batch: Batch, rng: np.random.Generator
+    ) -> LearnerStep:
+        if np.ptp(batch.rewards) == 0.0:
+            diagnostics = _policy_change(weights, weights, batch.stimuli)
+            diagnostics |= {"quadratic_kl": 0.0, "gradient_norm": 0.0, "step": 0.0}
+            diagnostics |= {"skipped": True, "reason": "all rewards equal"}
+            return LearnerStep(weights.copy(), {}, diagnostics)
+        new, quadratic_kl, norm = enac_update(weights, batch, self.step_size, self.ridge)
+        diagnostics = _policy_change(weights, new, batch.stimuli)
+        diagnostics |= {
+            "quadratic_kl": quadratic_kl,
+            "gradient_norm": norm,
+            "step": float(np.linalg.norm(new - weights)),
+            "skipped": False,
+            "reason": "",
+        }
+        return LearnerStep(new, {}, diagnostics)
+
+    def final_weights(self, weights: np.ndarray, state: State) -> np.ndarray:  # noqa: D102
+        return weights
+
+
+@dataclass(frozen=True)
+class ThompsonLearner:
+    """Linear Thompson sampling over the primitives; state: the posterior (A, b).
+
+    Attributes:
+        temperature: τ of the played gating softmax(θ̃ φ / τ) (reward units).
+        prior_precision: λ of the prior θ_i ~ N(0, λ⁻¹ I).
+        noise_variance: σ² of the reward model.
+    """
+
+    temperature: float
+    prior_precision: float = 1.0
+    noise_variance: float = 0.25
+    name: str = "thompson"
+
+    def __post_init__(self) -> None:
+        for label, value in (
+            ("temperature", self.temperature),
+            ("prior precision", self.prior_precision),
+            ("noise variance", self.noise_variance),
+        ):
+            if not (value > 0 and np.isfinite(value)):
+                raise UsageError(f"Thompson {label} must be > 0, got {value}")
+
+    def _posterior(self, state: State) -> LinearPosterior:
+        return LinearPosterior(state["precision"], state["shift"])
+
+    def initial_state(self, weights: np.ndarray) -> State:  # noqa: D102
+        prior = LinearPosterior.prior(np.zeros_like(weights), self.prior_precision)
+        return {"precision": prior.precision, "shift": prior.shift}
+
+    def update(  # noqa: D102
+        self, weights: np.ndarray, state: State, batch: Batch, rng: np.random.Generator
+    ) -> LearnerStep:
+        posterior = self._posterior(state).update(
+            batch.phi, batch.actions, batch.rewards, self.noise_variance
+        )
+        new = posterior.sample(rng) / self.temperature
+        diagnostics = _policy_change(weights, new, batch.stimuli)
+        mean_std = float(np.mean(posterior.predictive_std(batch.stimuli)))
+        diagnostics |= {
+            "posterior_std": mean_std,
+            "step": float(np.linalg.norm(new - weights)),
+            "skipped": False,
+            "reason": "",
+        }
+        return LearnerStep(new, {"precision": posterior.precision, "shift": posterior.shift},
+                           diagnostics)  # fmt: skip
+
+    def final_weights(self, weights: np.ndarray, state: State) -> np.ndarray:  # noqa: D102
+        return self._posterior(state).mean / self.temperature
+
+
+def state_to_json(state: State) -> dict[str, list]:
+    """A learner state as JSON lists (floats round-trip exactly)."""
+    return {k: np.asarray(v).tolist() for k, v in state.items()}
+
+
+def state_from_json(data: dict[str, list], template: State) -> State:
+    """The state of a checkpoint, checked against the keys and shapes of ``template``."""
+    if set(data) != set(template):
+        raise UsageError(f"learner state has fields {sorted(data)}, expected {sorted(template)}")
+    out = {k: np.asarray(v, dtype=float) for k, v in data.items()}
+    for k, v in out.items():
+        if v.shape != template[k].shape:
+            raise UsageError(
+                f"learner state {k!r} has shape {v.shape}, expected {template[k].shape}"
+            )
+    return out

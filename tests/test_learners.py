@@ -1,0 +1,131 @@
+"""Every learner of the gating on the synthetic contextual bandit of the gating tests: it
+improves the expected reward, keeps its own step rule, is deterministic for a seed, and resumes
+from its checkpoint (its state included)."""
+
+import json
+
+import numpy as np
+import pytest
+from test_evaluation import FakeBackend, FakeBalls, FakeLibrary, FakeSource, success_probability
+from test_training import run
+
+from reps.bandits import LinearPosterior
+from reps.policy_gradient import reinforce_gradient
+from reps.softmax import log_softmax
+from tabletennis.policy.learners import METHODS, Batch, ReinforceLearner, tuned_default
+from tabletennis.training import TrainingConfig, strip_timings, train
+
+ITERATIONS = 6
+EPISODES = 300
+
+
+def expected_reward(policy) -> float:
+    """The exact expected success of a gating over 4000 fixed bandit balls."""
+    lib = FakeLibrary()
+    balls = FakeSource().draw(0, 4000, np.random.default_rng(12345)).balls
+    p = policy.probabilities(FakeBalls(balls.position, balls.velocity, balls.valid, balls.luck))
+    return float(np.mean(np.sum(p * success_probability(lib, balls.position), axis=1)))
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return {
+        m: run(method=m, iterations=ITERATIONS, episodes_per_iteration=EPISODES) for m in METHODS
+    }
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_each_learner_improves_the_expected_reward(runs, method):
+    res = runs[method]
+    before, after = expected_reward(res.initial_policy), expected_reward(res.policy)
+    assert before < 0.17  # uniform over 12 primitives: (0.9 + 2·0.3 + 9·0.02) / 12
+    assert after > before + 0.15, (method, before, after)
+
+
+def test_reps_keeps_both_kls_within_epsilon(runs):
+    for m in runs["reps"].metrics:
+        assert m["kl"] <= 0.5 * 1.001 and m["gating_kl"] <= 0.5 + 1e-9
+
+
+def test_enac_steps_have_the_set_quadratic_kl(runs):
+    eta = tuned_default("enac", "step_size")
+    for m in runs["enac"].metrics:
+        # (the true KL, m["gating_kl"], can be several times larger once the gating is peaked:
+        # the bound is second order only, unlike REPS's)
+        assert m["quadratic_kl"] == pytest.approx(eta**2 / 2)
+
+
+def test_reinforce_step_is_learning_rate_times_gradient_plus_momentum():
+    rng = np.random.default_rng(0)
+    W = rng.normal(size=(3, 4))
+    phi = rng.normal(size=(50, 4))
+    a = rng.integers(0, 3, 50)
+    r = rng.random(50)
+    logp = log_softmax(phi @ W.T)[np.arange(50), a]
+    v = rng.normal(size=(3, 4))
+    step = ReinforceLearner(2.0, 0.5).update(W, {"velocity": v}, Batch(phi, a, r, logp), rng)
+    g = reinforce_gradient(W, phi, a, r).direction
+    np.testing.assert_allclose(step.weights, W + 0.5 * v + 2.0 * g)
+    np.testing.assert_allclose(step.state["velocity"], 0.5 * v + 2.0 * g)
+
+
+class RecordingBackend(FakeBackend):
+    """The bandit's backend, keeping every batch it played and its rewards."""
+
+    def __init__(self):
+        super().__init__()
+        self.played = []
+
+    def play_batches(self, library, batches, *, generalize=True, progress=None):
+        out = super().play_batches(library, batches, generalize=generalize)
+        self.played += [
+            (b.stimulus, b.indices, o.reward) for b, o in zip(batches, out, strict=True)
+        ]
+        return out
+
+
+def test_thompson_posterior_is_the_regression_on_every_played_sample(tmp_path):
+    """The checkpointed posterior is the conjugate update with all episodes of the run, and
+    the learned gating is its mean at the temperature."""
+    cfg = TrainingConfig(
+        method="thompson", init="uniform", iterations=3, episodes_per_iteration=200, seed=7,
+        out=str(tmp_path / "ts"),
+    )  # fmt: skip
+    backend = RecordingBackend()
+    res = train(cfg, library=FakeLibrary(), backend=backend, source=FakeSource())
+    doc = json.loads((tmp_path / "ts" / "checkpoint.json").read_text())
+    state = doc["learner_state"]
+    post = LinearPosterior(np.asarray(state["precision"]), np.asarray(state["shift"]))
+    phi = np.concatenate([res.policy.phi(s) for s, _, _ in backend.played])
+    actions = np.concatenate([a for _, a, _ in backend.played])
+    rewards = np.concatenate([r for _, _, r in backend.played])
+    assert len(rewards) == 600
+    expected = LinearPosterior.prior(np.zeros_like(res.policy.weights), cfg.prior_precision)
+    expected = expected.update(phi, actions, rewards, cfg.noise_variance)
+    np.testing.assert_allclose(post.precision, expected.precision, rtol=1e-12)
+    np.testing.assert_allclose(post.shift, expected.shift, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(res.policy.weights, post.mean / cfg.thompson_temperature)
+
+
+@pytest.mark.parametrize("method", ["reinforce", "thompson"])
+def test_seeded_runs_are_identical_and_resume_restores_the_learner_state(tmp_path, method):
+    kw = dict(method=method, iterations=4, episodes_per_iteration=200)
+    full, again, other = run(**kw), run(**kw), run(seed=8, **kw)
+    assert strip_timings(full.metrics) == strip_timings(again.metrics)
+    assert np.array_equal(full.policy.weights, again.policy.weights)
+    assert not np.array_equal(full.policy.weights, other.policy.weights)
+    run(tmp_path, "part", **(kw | {"iterations": 2}))
+    with pytest.raises(ValueError, match="different method"):
+        run(tmp_path, "part", **(kw | {"method": "enac", "resume": True}))
+    resumed = run(tmp_path, "part", **kw, resume=True)
+    assert strip_timings(resumed.metrics) == strip_timings(full.metrics)
+    assert np.array_equal(resumed.policy.weights, full.policy.weights)
+
+
+def test_remedies_are_reps_only_and_meta_parameters_are_checked():
+    with pytest.raises(ValueError, match="REPS remedies"):
+        TrainingConfig(method="enac", reuse=1)
+    with pytest.raises(ValueError, match="unknown method"):
+        TrainingConfig(method="sarsa")
+    with pytest.raises(ValueError, match="momentum"):
+        TrainingConfig(method="reinforce", momentum=1.0)
