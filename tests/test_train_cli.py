@@ -21,6 +21,7 @@ def run_cli(*argv):
         ["train", "--epsilon", "-0.5", "--out", "x"],
         ["train", "--iterations", "0", "--out", "x"],
         ["train", "--episodes-per-iteration", "-3", "--out", "x"],
+        ["train", "--method", "sarsa", "--out", "x"],
         ["evaluate", "--episodes", "0"],
         ["evaluate", "--policy", "a.json", "--init", "uniform"],
     ],
@@ -112,3 +113,28 @@ def test_train_then_evaluate_end_to_end(tmp_path):
         "--resume",
     )
     assert rc == 2 and "different" in err and err.strip().count("\n") == 0
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["train", "--method", "enac", "--reuse", "1", "--out", "x"],
+        ["train", "--method", "reinforce", "--momentum", "1", "--out", "x"],
+    ],
+)
+def test_bad_learner_settings_exit_2_in_one_line(argv, capsys):
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "Traceback" not in err
+
+
+def test_method_and_its_meta_parameters_come_from_the_config_fields():
+    from tabletennis.commands import train as train_command
+    from tabletennis.training import TrainingConfig
+
+    parser = cli.build_parser()
+    args = parser.parse_args(["train", "--out", "x", "--method", "enac", "--natural-step", "0.3"])
+    config = train_command.config_from_args(args)
+    assert config.method == "enac" and config.natural_step == 0.3 and config.title == "enac"
+    default = train_command.config_from_args(parser.parse_args(["train", "--out", "x"]))
+    assert default.method == "reps" and default.learning_rate == TrainingConfig().learning_rate
