@@ -1,11 +1,19 @@
-"""The paper's table-tennis experiment: initial gatings × {plain REPS, remedy} × seeds.
+"""The paper's table-tennis experiment: initial gatings × methods × seeds.
 
 For every initial policy (``uniform``, ``distance:T`` for the distance prior with temperature T,
-or a policy file) and every method, trains ``--seeds`` runs and evaluates the initial and the final
-gatings on ``--eval-episodes`` fresh episodes (95% Wilson intervals). Writes DIR/results.json,
-DIR/table_tennis_learning_curves.png and the runs' folders under DIR/runs/.
+or a policy file) and every method (REPS variants ``plain``, ``remedy``, ...; the other learners
+``reinforce``, ``enac``, ``thompson`` with their tuned defaults), trains ``--seeds`` runs and
+evaluates the initial and the final gatings on ``--eval-episodes`` fresh episodes (95% Wilson
+intervals pooled over seeds, and a t interval of the seeds' rates). ``--oracle-balls N`` runs the
+selection oracle on N fresh balls and marks it on the figure. Writes DIR/results.json,
+DIR/table_tennis_learning_curves.png (mean ± one standard deviation over seeds against the
+number of episodes) and the runs' folders under DIR/runs/.
 
     python scripts/reproduce_table_tennis.py --seeds 3 --iterations 30 --out runs/tt
+    python scripts/reproduce_table_tennis.py --quick --out runs/tt-quick   # ~8,000 episodes
+
+``--quick`` compares every method from the uniform gating with a small budget; it is a smoke
+test of the comparison, not the study (5 seeds, rally and default, the convergence map).
 """
 
 import argparse
@@ -19,15 +27,30 @@ from pathlib import Path
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # BLAS threads only contend with MuJoCo's
 
 import numpy as np  # noqa: E402
+from scipy import stats  # noqa: E402
 
 from tabletennis.backends import LocalBackend  # noqa: E402
 from tabletennis.evaluation import evaluate, wilson_interval  # noqa: E402
 from tabletennis.io.plots import PAPER_RATES, experiment_curves  # noqa: E402
+from tabletennis.oracle import oracle  # noqa: E402
 from tabletennis.policy.gating import DEFAULT_TEMPERATURE, initial_policy  # noqa: E402
+from tabletennis.policy.learners import METHODS  # noqa: E402
 from tabletennis.primitives.library import default_library, load_library  # noqa: E402
+from tabletennis.stimulus.source import BallSource  # noqa: E402
 from tabletennis.training import TrainingConfig, train  # noqa: E402
 
 EVAL_SEED_OFFSET = 10_000  # evaluation seeds differ from every training seed
+ORACLE_SEED = 20_000  # the oracle's balls differ from every training and evaluation ball
+#: ``--quick``: every method from the uniform gating, a small budget (explicit flags override).
+QUICK = dict(
+    inits=["uniform"],
+    methods=["plain", "remedy", "reinforce", "enac", "thompson"],
+    seeds=2,
+    iterations=4,
+    episodes_per_iteration=100,
+    eval_episodes=300,
+    oracle_balls=30,
+)
 
 
 def parse_init(spec: str) -> tuple[str, float]:
@@ -36,6 +59,8 @@ def parse_init(spec: str) -> tuple[str, float]:
 
 
 def method_options(method: str, args: argparse.Namespace) -> dict:
+    if method in METHODS and method != "reps":
+        return {"method": method}  # another learner, with its tuned meta-parameters
     if method == "plain":
         return {}
     if method == "entropy":
@@ -48,7 +73,10 @@ def method_options(method: str, args: argparse.Namespace) -> dict:
         return {"null_correction": True, "reuse": args.reuse}
     if method == "remedy+entropy":
         return {"null_correction": True, "reuse": args.reuse, "entropy_loss": args.entropy_loss}
-    raise ValueError(f"unknown method {method!r} (plain, entropy, reuse, null, remedy, ...)")
+    raise ValueError(
+        f"unknown method {method!r} (plain, entropy, reuse, null, remedy, ..., reinforce, enac, "
+        "thompson)"
+    )
 
 
 def one_run(job: dict) -> dict:
@@ -58,10 +86,12 @@ def one_run(job: dict) -> dict:
     result = train(config, backend=backend)
     seconds = time.perf_counter() - t0
     library = load_library(config.library_file)
+    source = BallSource(config.launcher)
     final = evaluate(
         result.policy,
         episodes=job["eval_episodes"],
         library=library,
+        source=source,
         seed=EVAL_SEED_OFFSET + config.seed,
         backend=backend,
     )
@@ -71,6 +101,7 @@ def one_run(job: dict) -> dict:
             result.policy,
             episodes=job["eval_episodes"],
             library=library,
+            source=source,
             seed=EVAL_SEED_OFFSET + config.seed,
             backend=backend,
             greedy=True,
@@ -97,10 +128,37 @@ def initial_evaluation(job: dict) -> dict:
         policy,
         episodes=job["eval_episodes"],
         library=library,
+        source=BallSource(job["launcher"]),
         seed=EVAL_SEED_OFFSET,
         backend=backend,
     )
     return {"key": job["init"], "initial": res.to_dict()}
+
+
+def oracle_evaluation(job: dict) -> dict:
+    """The selection oracle (best primitive per ball) on fresh balls of the launcher."""
+    library = load_library(job["library_file"])
+    incoming = BallSource(job["launcher"]).draw(
+        0, job["balls"], np.random.default_rng([ORACLE_SEED, 0])
+    )
+    res = oracle(
+        library,
+        incoming.balls,
+        stimulus=incoming.stimulus,
+        generalize=True,
+        backend=LocalBackend(job["threads"]),
+    )
+    return res.to_dict() | {"ci95": list(wilson_interval(round(res.success_rate * res.stimuli),
+                                                          res.stimuli))}  # fmt: skip
+
+
+def seed_interval(values: list[float]) -> list[float]:
+    """The 95% t interval of the mean of the seeds' rates (a point when there is one seed)."""
+    x = np.asarray(values, dtype=float)
+    if len(x) < 2:
+        return [float(x.mean())] * 2
+    half = stats.t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / np.sqrt(len(x))
+    return [float(x.mean() - half), float(x.mean() + half)]
 
 
 def main() -> int:
@@ -117,9 +175,14 @@ def main() -> int:
     parser.add_argument("--library", type=Path, help="library file (default: the packaged one)")
     parser.add_argument("--greedy-eval", action="store_true", help="also evaluate greedily")
     parser.add_argument("--oracle", type=float, default=None, help="oracle success rate, if known")
+    parser.add_argument("--oracle-balls", type=int, default=0, help="run the oracle on N balls")
+    parser.add_argument("--launcher", default="default", help="launcher preset of the balls")
+    parser.add_argument("--quick", action="store_true", help="every method, a small budget")
     parser.add_argument("--jobs", type=int, default=1, help="runs in parallel processes")
     parser.add_argument("--threads", type=int, default=None, help="simulation threads per run")
     parser.add_argument("--out", type=Path, required=True)
+    if "--quick" in sys.argv[1:]:
+        parser.set_defaults(**QUICK)
     args = parser.parse_args()
     threads = args.threads or max(1, (os.cpu_count() or 1) // args.jobs)
     # a snapshot of the library, so that every run and evaluation uses the same primitives
@@ -142,6 +205,7 @@ def main() -> int:
                     episodes_per_iteration=args.episodes_per_iteration,
                     epsilon=args.epsilon,
                     seed=seed,
+                    launcher=args.launcher,
                     out=str(folder),
                     resume=True,
                     library_file=library_file,
@@ -162,12 +226,22 @@ def main() -> int:
             "threads": threads,
             "eval_episodes": args.eval_episodes,
             "library_file": library_file,
+            "launcher": args.launcher,
         }
         for i in args.inits
     ]
+    oracle_job = {
+        "balls": args.oracle_balls,
+        "library_file": library_file,
+        "launcher": args.launcher,
+        "threads": threads,
+    }
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         initial = list(pool.map(initial_evaluation, init_jobs))
+        oracle_result = oracle_evaluation(oracle_job) if args.oracle_balls > 0 else None
+        if oracle_result is not None:
+            print(f"oracle {oracle_result['success_rate']:.3f}", file=sys.stderr)
         runs = []
         for r in pool.map(one_run, jobs):
             runs.append(r)
@@ -180,7 +254,8 @@ def main() -> int:
     results: dict = {
         "settings": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
         "paper": {k: v for k, v in PAPER_RATES.items()},
-        "oracle": args.oracle,
+        "oracle": oracle_result["success_rate"] if oracle_result else args.oracle,
+        "oracle_run": oracle_result,
         "seconds": time.perf_counter() - t0,
         "library": load_library(library_file).fingerprint,
         "inits": {},
@@ -203,6 +278,7 @@ def main() -> int:
                 "final": succ / n,
                 "final_ci95_pooled": list(wilson_interval(succ, n)),
                 "final_std_over_seeds": float(np.std([f["success_rate"] for f in finals])),
+                "final_ci95_over_seeds": seed_interval([f["success_rate"] for f in finals]),
                 "final_greedy_per_seed": [
                     r["final_greedy"]["success_rate"] for r in rs if r["final_greedy"]
                 ],
@@ -214,16 +290,20 @@ def main() -> int:
     experiment_curves(
         curves,
         args.out / "table_tennis_learning_curves.png",
-        ceiling=args.oracle,
-        title=f"REPS gating, ε={args.epsilon}, {args.episodes_per_iteration} episodes/iteration",
+        ceiling=results["oracle"],
+        title=f"{args.launcher}: gating learners, REPS ε={args.epsilon}, "
+        f"{args.episodes_per_iteration} episodes/iteration",
+        episodes_per_iteration=args.episodes_per_iteration,
     )
     print(json.dumps({k: v for k, v in results.items() if k != "inits"}))
     for init, block in results["inits"].items():
         print(f"{init}: initial {block['initial']['success_rate']:.3f}")
         for method, m in block["methods"].items():
             lo, hi = m["final_ci95_pooled"]
+            slo, shi = m["final_ci95_over_seeds"]
             print(
-                f"  {method}: final {m['final']:.3f} [{lo:.3f}, {hi:.3f}] per seed "
+                f"  {method}: final {m['final']:.3f} [{lo:.3f}, {hi:.3f}] (seeds' t interval "
+                f"[{slo:.3f}, {shi:.3f}]) per seed "
                 + ", ".join(f"{x:.3f}" for x in m["final_per_seed"])
             )
     return 0

@@ -12,7 +12,7 @@ from test_training import run
 from reps.bandits import LinearPosterior
 from reps.policy_gradient import reinforce_gradient
 from reps.softmax import log_softmax
-from tabletennis.policy.learners import METHODS, Batch, ReinforceLearner, tuned_default
+from tabletennis.policy.learners import METHODS, TUNED_PATH, Batch, ReinforceLearner, tuned_default
 from tabletennis.training import TrainingConfig, strip_timings, train
 
 ITERATIONS = 6
@@ -129,3 +129,14 @@ def test_remedies_are_reps_only_and_meta_parameters_are_checked():
         TrainingConfig(method="sarsa")
     with pytest.raises(ValueError, match="momentum"):
         TrainingConfig(method="reinforce", momentum=1.0)
+
+
+def test_tuned_defaults_are_the_best_scored_settings_of_the_record():
+    record = json.loads(TUNED_PATH.read_text())
+    for method, entries in record["scores"].items():
+        best = max(entries, key=lambda e: e["score"])
+        assert record["chosen"][method] == best
+    config = TrainingConfig()
+    assert config.learning_rate == record["chosen"]["reinforce"]["learning_rate"]
+    assert config.natural_step == record["chosen"]["enac"]["step_size"]
+    assert config.thompson_temperature == record["chosen"]["thompson"]["temperature"]

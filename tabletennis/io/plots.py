@@ -72,6 +72,7 @@ def experiment_curves(
     *,
     ceiling: float | None = None,
     title: str = "",
+    episodes_per_iteration: int | None = None,
 ) -> None:
     """Mean success rate ± one standard deviation over seeds per setting, with reference lines.
 
@@ -80,13 +81,15 @@ def experiment_curves(
         path: output PNG.
         ceiling: the oracle success rate of the library (a dashed line), if known.
         title: the figure title.
+        episodes_per_iteration: when given, the x axis is the number of episodes played.
     """
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8, 5))
+    scale = episodes_per_iteration or 1
     for label, arr in curves.items():
         arr = np.atleast_2d(np.asarray(arr, dtype=float))
         mean, std = arr.mean(axis=0), arr.std(axis=0)
-        x = np.arange(arr.shape[1])
+        x = np.arange(arr.shape[1]) * scale
         (line,) = ax.plot(x, mean, label=f"{label} (n={arr.shape[0]})")
         ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.2)
     for name, value in PAPER_RATES.items():
@@ -95,7 +98,8 @@ def experiment_curves(
     if ceiling is not None:
         ax.axhline(ceiling, color="k", ls="--", lw=1)
         ax.text(0, ceiling + 0.005, f"oracle ceiling {ceiling:.0%}", fontsize=7)
-    ax.set(xlabel="iteration", ylabel="success rate", ylim=(0, 1), title=title)
+    xlabel = "episodes" if episodes_per_iteration else "iteration"
+    ax.set(xlabel=xlabel, ylabel="success rate", ylim=(0, 1), title=title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()

@@ -1,0 +1,115 @@
+"""Tune the gating learners' meta-parameters on the synthetic contextual bandit of the tests.
+
+    python scripts/tune_learners.py --out tabletennis/policy/tuned_learners.json
+
+The bandit is the one of ``tests/test_evaluation.py`` (``FakeLibrary``, ``FakeSource``,
+``FakeBackend``: 12 primitives, the nearest returns the ball with probability 0.9, the next two
+0.3, the others 0.02), with the training loop, features and gating of the real task. Every
+setting of a small grid trains ``--seeds`` runs of ``--iterations`` × ``--episodes`` from the
+uniform gating; its score is the mean success rate over all iterations of all runs (the area
+under the learning curve, as for Figure 1's baselines, ``scripts/tune_baselines.py``). The best
+setting per method is recorded with every score; ``TrainingConfig``'s defaults read the chosen
+values from that file (``tabletennis.policy.learners.tuned_default``). REPS's ε is scored too,
+for comparison, but its default stays the project's ε = 0.5 (its studied regime).
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import itertools  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+# the synthetic bandit lives with the tests that use it
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from test_evaluation import FakeBackend, FakeLibrary, FakeSource  # noqa: E402
+
+from tabletennis.io.files import atomic_write_text  # noqa: E402
+from tabletennis.training import TrainingConfig, train  # noqa: E402
+
+GRID: dict[str, dict[str, list[float]]] = {
+    "reps": {"epsilon": [0.1, 0.3, 0.5, 1.0, 2.0]},
+    "reinforce": {"learning_rate": [3.0, 10.0, 30.0, 100.0, 300.0], "momentum": [0.0, 0.5, 0.9]},
+    "enac": {"step_size": [0.1, 0.2, 0.35, 0.5, 0.7, 1.0]},
+    "thompson": {
+        "temperature": [0.003, 0.01, 0.03, 0.1],
+        "prior_precision": [1.0],
+        "noise_variance": [0.01, 0.02, 0.05, 0.1, 0.25],
+    },
+}
+#: TrainingConfig field of each tuned meta-parameter.
+FIELDS = {
+    ("reps", "epsilon"): "epsilon",
+    ("reinforce", "learning_rate"): "learning_rate",
+    ("reinforce", "momentum"): "momentum",
+    ("enac", "step_size"): "natural_step",
+    ("thompson", "temperature"): "thompson_temperature",
+    ("thompson", "prior_precision"): "prior_precision",
+    ("thompson", "noise_variance"): "noise_variance",
+}
+
+
+def curves(method: str, setting: dict, args: argparse.Namespace) -> np.ndarray:
+    """Success rate per iteration of every seed, (seeds, iterations)."""
+    fields = {FIELDS[(method, k)]: v for k, v in setting.items()}
+    out = []
+    for s in range(args.seeds):
+        config = TrainingConfig(
+            method=method,
+            init="uniform",
+            iterations=args.iterations,
+            episodes_per_iteration=args.episodes,
+            seed=args.seed + s,
+            **fields,
+        )
+        res = train(config, library=FakeLibrary(), backend=FakeBackend(), source=FakeSource())
+        out.append([m["success_rate"] for m in res.metrics])
+    return np.array(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--iterations", type=int, default=10)
+    parser.add_argument("--episodes", type=int, default=200)
+    parser.add_argument("--seed", type=int, default=1000, help="differs from the tests' seeds")
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args(argv)
+    scores: dict[str, list[dict]] = {}
+    t0 = time.perf_counter()
+    for method, grid in GRID.items():
+        for values in itertools.product(*grid.values()):
+            setting = dict(zip(grid, values, strict=True))
+            c = curves(method, setting, args)
+            entry = setting | {"score": float(c.mean()), "final": float(c[:, -1].mean())}
+            scores.setdefault(method, []).append(entry)
+            print(f"{method} {entry} ({time.perf_counter() - t0:.0f} s)", flush=True)
+    chosen = {m: max(entries, key=lambda e: e["score"]) for m, entries in scores.items()}
+    for m, best in chosen.items():
+        print(f"chosen {m}: {best}")
+    record = {
+        "description": "best meta-parameters per gating learner by mean success rate over all "
+        "iterations on the synthetic contextual bandit of the tests (scripts/tune_learners.py); "
+        "TrainingConfig's defaults read 'chosen' (REPS's epsilon default stays 0.5)",
+        "seeds": args.seeds,
+        "iterations": args.iterations,
+        "episodes_per_iteration": args.episodes,
+        "seed": args.seed,
+        "init": "uniform",
+        "chosen": chosen,
+        "scores": scores,
+    }
+    atomic_write_text(args.out, json.dumps(record, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
