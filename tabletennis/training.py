@@ -59,6 +59,12 @@ CHECKPOINT_VERSION = 1
 IMPORTANCE_CLIP = 5.0
 #: Metrics that measure time; they differ between runs and are not part of the determinism.
 TIMING_KEYS = ("seconds", "episodes_per_second")
+#: The ``TrainingConfig`` meta-parameters of each learner other than REPS.
+LEARNER_FIELDS = {
+    "reinforce": ("learning_rate", "momentum"),
+    "enac": ("natural_step",),
+    "thompson": ("thompson_temperature", "prior_precision", "noise_variance"),
+}
 #: Last entry of the seed key of a learner's own random draws (distinct from any batch index).
 LEARNER_KEY = 2_000_003
 
@@ -243,6 +249,10 @@ class TrainingConfig:
         d = asdict(self)
         for key in ("iterations", "out", "resume", "record_every", "record_episodes"):
             d.pop(key)
+        for method, keys in LEARNER_FIELDS.items():  # only the learner in use's meta-parameters
+            if method != self.method:
+                for key in keys:
+                    d.pop(key)
         return d
 
 
@@ -325,7 +335,7 @@ def _read_checkpoint(out: Path, config: TrainingConfig) -> _State:
     if doc.get("version") != CHECKPOINT_VERSION:
         raise UsageError(f"checkpoint {path} has version {doc.get('version')!r}")
     try:
-        saved = dict(doc["config"])
+        saved = {"method": "reps"} | dict(doc["config"])  # checkpoints before --method: REPS
         current = json.loads(json.dumps(config.identity()))
         diff = sorted(k for k in set(saved) | set(current) if saved.get(k) != current.get(k))
         if diff:

@@ -115,11 +115,20 @@ def test_seeded_runs_are_identical_and_resume_restores_the_learner_state(tmp_pat
     assert np.array_equal(full.policy.weights, again.policy.weights)
     assert not np.array_equal(full.policy.weights, other.policy.weights)
     run(tmp_path, "part", **(kw | {"iterations": 2}))
-    with pytest.raises(ValueError, match="different method"):
+    with pytest.raises(ValueError, match="different .*method"):
         run(tmp_path, "part", **(kw | {"method": "enac", "resume": True}))
+    changed = {"learning_rate": 1.0} if method == "reinforce" else {"noise_variance": 1.0}
+    with pytest.raises(ValueError, match="different"):
+        run(tmp_path, "part", **(kw | changed | {"resume": True}))
     resumed = run(tmp_path, "part", **kw, resume=True)
     assert strip_timings(resumed.metrics) == strip_timings(full.metrics)
     assert np.array_equal(resumed.policy.weights, full.policy.weights)
+
+
+def test_identity_holds_the_meta_parameters_of_the_learner_in_use_only():
+    reps, enac = TrainingConfig().identity(), TrainingConfig(method="enac").identity()
+    assert reps["method"] == "reps" and "learning_rate" not in reps and "natural_step" not in reps
+    assert enac["natural_step"] == TrainingConfig().natural_step and "momentum" not in enac
 
 
 def test_remedies_are_reps_only_and_meta_parameters_are_checked():
