@@ -10,7 +10,7 @@ DIR/table_tennis_learning_curves.png (mean ± one standard deviation over seeds 
 number of episodes) and the runs' folders under DIR/runs/.
 
     python scripts/reproduce_table_tennis.py --seeds 3 --iterations 30 --out runs/tt
-    python scripts/reproduce_table_tennis.py --quick --out runs/tt-quick   # ~8,000 episodes
+    python scripts/reproduce_table_tennis.py --quick --out runs/tt-quick   # ~4,600 episodes
 
 ``--quick`` compares every method from the uniform gating with a small budget; it is a smoke
 test of the comparison, not the study (5 seeds, rally and default, the convergence map).
@@ -46,10 +46,10 @@ QUICK = dict(
     inits=["uniform"],
     methods=["plain", "remedy", "reinforce", "enac", "thompson"],
     seeds=2,
-    iterations=4,
-    episodes_per_iteration=100,
-    eval_episodes=300,
-    oracle_balls=30,
+    iterations=3,
+    episodes_per_iteration=80,
+    eval_episodes=150,
+    oracle_balls=16,
 )
 
 
