@@ -18,6 +18,7 @@ import numpy as np
 from tabletennis.episodes import play_episodes
 from tabletennis.physics.balls import BallStates, Stimulus
 from tabletennis.physics.outcomes import EpisodeOutcomes
+from tabletennis.physics.profiles import DEFAULT_PROFILE
 from tabletennis.physics.simulator import BatchSimulator
 from tabletennis.primitives.library import PrimitiveLibrary
 
@@ -32,11 +33,14 @@ class EpisodeBatch:
         balls: the launched balls (N rows).
         indices: the primitive chosen for each ball, (N,) int.
         stimulus: the predicted hitting-plane crossing of the balls, if known.
+        physics: the physics profile to simulate them under (the one they were predicted
+            under).
     """
 
     balls: BallStates
     indices: np.ndarray
     stimulus: Stimulus | None = None
+    physics: str = DEFAULT_PROFILE
 
 
 class Backend(Protocol):
@@ -55,7 +59,7 @@ class Backend(Protocol):
 
 
 class LocalBackend:
-    """Plays batches in this process with one reusable ``BatchSimulator`` (threads per core).
+    """Plays batches in this process with reusable ``BatchSimulator``s (threads per core).
 
     Args:
         threads: simulation threads (None: the simulator's default, one per core).
@@ -63,14 +67,14 @@ class LocalBackend:
 
     def __init__(self, threads: int | None = None) -> None:
         self.threads = threads
-        self._simulator: BatchSimulator | None = None
+        self._simulators: dict[str, BatchSimulator] = {}
 
-    def simulator(self) -> BatchSimulator:
-        """The (lazily built) batched simulator shared by all batches."""
-        if self._simulator is None:
+    def simulator(self, physics: str = DEFAULT_PROFILE) -> BatchSimulator:
+        """The (lazily built) batched simulator of a physics profile, shared by its batches."""
+        if physics not in self._simulators:
             kwargs = {} if self.threads is None else {"nthread": self.threads}
-            self._simulator = BatchSimulator(**kwargs)
-        return self._simulator
+            self._simulators[physics] = BatchSimulator(physics=physics, **kwargs)
+        return self._simulators[physics]
 
     def play_batches(
         self,
@@ -81,7 +85,6 @@ class LocalBackend:
         progress: Progress | None = None,
     ) -> list[EpisodeOutcomes]:
         """Simulate the batches one after another with ``tabletennis.episodes.play_episodes``."""
-        simulator = self.simulator()
         results = []
         for done, batch in enumerate(batches, start=1):
             results.append(
@@ -91,7 +94,7 @@ class LocalBackend:
                     np.asarray(batch.indices),
                     stimulus=batch.stimulus,
                     generalize=generalize,
-                    simulator=simulator,
+                    simulator=self.simulator(batch.physics),
                 )
             )
             if progress is not None:
@@ -99,10 +102,10 @@ class LocalBackend:
         return results
 
     def close(self) -> None:
-        """Release the simulator's thread pool (a later batch builds a new one)."""
-        if self._simulator is not None:
-            self._simulator.close()
-            self._simulator = None
+        """Release the simulators' thread pools (a later batch builds a new one)."""
+        for simulator in self._simulators.values():
+            simulator.close()
+        self._simulators.clear()
 
 
 def play_split(
@@ -114,6 +117,7 @@ def play_split(
     stimulus: Stimulus | None = None,
     generalize: bool = True,
     batch_size: int = 256,
+    physics: str = DEFAULT_PROFILE,
     progress: Progress | None = None,
 ) -> EpisodeOutcomes:
     """Play one long list of episodes on ``backend`` in batches of ``batch_size``; one result.
@@ -129,6 +133,7 @@ def play_split(
         stimulus: the balls' predicted hitting-plane crossing (computed per batch when None).
         generalize: adapt the primitives to the predicted balls.
         batch_size: episodes per batch (> 0).
+        physics: the physics profile of the episodes.
         progress: ``progress(done_episodes, N, {})`` as batches finish.
 
     Returns:
@@ -142,7 +147,7 @@ def play_split(
     for lo in range(0, n, batch_size):
         sl = slice(lo, min(lo + batch_size, n))
         part = None if stimulus is None else stimulus.subset(sl)
-        batches.append(EpisodeBatch(balls.subset(sl), indices[sl], part))
+        batches.append(EpisodeBatch(balls.subset(sl), indices[sl], part, physics))
 
     def report(done: int, total: int, info: dict) -> None:
         if progress is not None:

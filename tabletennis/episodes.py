@@ -20,8 +20,10 @@ from tabletennis.errors import UsageError
 from tabletennis.io.recording import DEFAULT_STATE_STRIDE, RecordingSummary, write_recording
 from tabletennis.physics.balls import BallStates, Stimulus
 from tabletennis.physics.outcomes import EpisodeOutcomes
+from tabletennis.physics.profiles import get_profile
 from tabletennis.physics.simulator import BatchSimulator, SimulationResult
 from tabletennis.policy.gating import GatingPolicy
+from tabletennis.primitives.aiming import AIM_FLIGHT
 from tabletennis.primitives.library import PrimitiveLibrary
 from tabletennis.primitives.strokes import controls_from_plan, plan_strokes
 from tabletennis.stimulus.prediction import predict_hitting_plane
@@ -37,6 +39,7 @@ def simulate_episodes(
     stimulus: Stimulus | None = None,
     generalize: bool = True,
     simulator: BatchSimulator | None = None,
+    physics: str | None = None,
     keep_states: bool = False,
     state_stride: int = 1,
     progress: ProgressFn | None = None,
@@ -50,6 +53,8 @@ def simulate_episodes(
         stimulus: The balls' hitting-plane prediction (predicted here when not given).
         generalize: Adapt the primitives to the predicted balls.
         simulator: The batched simulator (a new one, closed afterwards, when not given).
+        physics: The physics profile (default: the simulator's, else the default profile);
+            the prediction, the aiming and the simulation all use it.
         keep_states: Also return the physics states (for recordings; memory N × T × nstate).
         state_stride: Keep every ``state_stride``-th physics step with ``keep_states``.
         progress: Optional callback ``progress(done, total, info)``.
@@ -57,12 +62,14 @@ def simulate_episodes(
     Returns:
         The outcomes (and states) of the N episodes.
     """
+    physics = _physics_of(simulator, physics)
     if stimulus is None:
-        stimulus = predict_hitting_plane(balls)
-    plan = plan_strokes(library, indices, stimulus, generalize=generalize)
+        stimulus = predict_hitting_plane(balls, physics=physics)
+    flight = AIM_FLIGHT
+    plan = plan_strokes(library, indices, stimulus, generalize=generalize, flight=flight)
     invalid = np.asarray(stimulus.valid, dtype=bool) & ~plan.feasible
     own = simulator is None
-    sim = BatchSimulator() if own else simulator
+    sim = BatchSimulator(physics=physics) if own else simulator
     try:
         return sim.run(
             balls,
@@ -77,6 +84,18 @@ def simulate_episodes(
             sim.close()
 
 
+def _physics_of(simulator: BatchSimulator | None, physics: str | None) -> str:
+    """The profile of a run: ``physics`` (a given simulator must be under it), else its own.
+
+    Without a simulator or ``physics``: the default profile.
+    """
+    if simulator is None:
+        return get_profile(physics).name
+    if physics is not None and get_profile(physics).name != simulator.physics:
+        raise ValueError(f"physics {physics!r} with a simulator under {simulator.physics!r}")
+    return simulator.physics
+
+
 def play_episodes(
     library: PrimitiveLibrary,
     balls: BallStates,
@@ -85,6 +104,7 @@ def play_episodes(
     stimulus: Stimulus | None = None,
     generalize: bool = True,
     simulator: BatchSimulator | None = None,
+    physics: str | None = None,
     progress: ProgressFn | None = None,
 ) -> EpisodeOutcomes:
     """The outcomes of ``simulate_episodes`` (same arguments, no states kept)."""
@@ -95,6 +115,7 @@ def play_episodes(
         stimulus=stimulus,
         generalize=generalize,
         simulator=simulator,
+        physics=physics,
         progress=progress,
     ).outcomes
 
@@ -109,6 +130,7 @@ def record_episodes(
     seed: int = 0,
     generalize: bool = True,
     simulator: BatchSimulator | None = None,
+    physics: str | None = None,
     stimulus: Stimulus | None = None,
     state_stride: int = DEFAULT_STATE_STRIDE,
     metadata: Mapping[str, Any] | None = None,
@@ -126,6 +148,7 @@ def record_episodes(
         seed: Seed of the primitive choice (and of the recording id).
         generalize: Adapt each primitive to its predicted ball.
         simulator: A ``tabletennis.physics.simulator.BatchSimulator`` (default: a new one).
+        physics: The physics profile (as for ``simulate_episodes``); stored in the metadata.
         stimulus: The balls' predicted hitting-plane crossing, if already known.
         state_stride: Keep every ``state_stride``-th physics step.
         metadata: Extra facts to store (e.g. the training iteration).
@@ -133,8 +156,9 @@ def record_episodes(
     Returns:
         The summary of what was written.
     """
+    physics = _physics_of(simulator, physics)
     if stimulus is None:
-        stimulus = predict_hitting_plane(balls)
+        stimulus = predict_hitting_plane(balls, physics=physics)
     n = len(balls.position)
     k = len(library)
     if policy is not None:
@@ -154,7 +178,7 @@ def record_episodes(
         if chosen.shape != (n,) or np.any((chosen < 0) | (chosen >= k)):
             raise UsageError(f"indices must be {n} primitive indices in [0, {k})")
     if simulator is None:
-        simulator = BatchSimulator()
+        simulator = BatchSimulator(physics=physics)
     result = simulate_episodes(
         library,
         balls,
@@ -183,5 +207,6 @@ def record_episodes(
             "seed": seed,
             "generalize": generalize,
             "state_stride": state_stride,
+            "physics": physics,
         },
     )

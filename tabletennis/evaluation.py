@@ -130,7 +130,7 @@ def play_policy(
             phis.append(policy.phi(stimulus))
             actions.append(a)
             logps.append(logp[np.arange(len(a)), a])
-            jobs.append(EpisodeBatch(balls, a, stimulus))
+            jobs.append(EpisodeBatch(balls, a, stimulus, source.physics))
         t0 = time.perf_counter()
         results = backend.play_batches(library, jobs, generalize=generalize)
         seconds += time.perf_counter() - t0
@@ -175,6 +175,7 @@ class EvaluationResult:
         seconds: wall-clock seconds of the whole evaluation.
         policy: the policy's name.
         source: where the balls came from.
+        physics: the physics profile the episodes ran under.
     """
 
     episodes: int
@@ -188,6 +189,7 @@ class EvaluationResult:
     seconds: float
     policy: str = ""
     source: str = ""
+    physics: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-serialisable dict (NaN becomes None)."""
@@ -205,11 +207,17 @@ class EvaluationResult:
             "seconds": self.seconds,
             "policy": self.policy,
             "source": self.source,
+            "physics": self.physics,
         }
 
 
 def summarize(
-    played: PlayedEpisodes, num_primitives: int, seconds: float, policy: str = "", source: str = ""
+    played: PlayedEpisodes,
+    num_primitives: int,
+    seconds: float,
+    policy: str = "",
+    source: str = "",
+    physics: str = "",
 ) -> EvaluationResult:
     """Success rate, Wilson interval and per-primitive usage and success of played episodes."""
     n = len(played.reward)
@@ -230,6 +238,7 @@ def summarize(
         seconds=seconds,
         policy=policy,
         source=source,
+        physics=physics,
     )
 
 
@@ -253,7 +262,8 @@ def evaluate(
         episodes: number of episodes (> 0).
         library: the primitive library (default: the packaged one); the policy must belong
             to it.
-        source: where the balls come from (default: the default launcher preset).
+        source: where the balls come from (default: the default launcher preset), and the
+            physics profile the episodes run under (``BallSource.physics``).
         seed: batch b draws from ``numpy.random.default_rng([seed, b])``.
         generalize: adapt the chosen primitive to the predicted ball.
         greedy: pick the most probable primitive instead of sampling from the gating.
@@ -285,4 +295,6 @@ def evaluate(
         progress=progress,
     )
     seconds = time.perf_counter() - t0
-    return summarize(played, policy.num_primitives, seconds, policy.name, source.describe())
+    return summarize(
+        played, policy.num_primitives, seconds, policy.name, source.describe(), source.physics
+    )

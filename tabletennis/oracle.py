@@ -14,6 +14,7 @@ import numpy as np
 from tabletennis.backends import Backend, LocalBackend, Progress, play_split
 from tabletennis.physics.balls import BallStates, Stimulus
 from tabletennis.physics.outcomes import Outcome
+from tabletennis.physics.profiles import DEFAULT_PROFILE
 from tabletennis.primitives.library import PrimitiveLibrary
 from tabletennis.stimulus.prediction import predict_hitting_plane
 
@@ -37,6 +38,7 @@ class OracleResult:
         primitive_success: (K,) success rate of each primitive over all balls.
         labels: (N, K) outcome labels.
         wall_time: Seconds for the whole oracle (planning and simulation).
+        physics: The physics profile of the episodes.
     """
 
     stimuli: int
@@ -48,6 +50,7 @@ class OracleResult:
     primitive_success: np.ndarray
     labels: np.ndarray
     wall_time: float
+    physics: str = DEFAULT_PROFILE
 
     def to_dict(self) -> dict:
         """JSON-serialisable summary (without the label matrix)."""
@@ -60,6 +63,7 @@ class OracleResult:
             "failures": self.failures,
             "primitive_success": [float(x) for x in self.primitive_success],
             "wall_time": self.wall_time,
+            "physics": self.physics,
         }
 
 
@@ -71,6 +75,7 @@ def oracle(
     stimulus: Stimulus | None = None,
     backend: Backend | None = None,
     batch_size: int = 256,
+    physics: str = DEFAULT_PROFILE,
     progress: Progress | None = None,
 ) -> OracleResult:
     """Try every primitive of the library against every ball (the ceiling of selection).
@@ -83,11 +88,12 @@ def oracle(
         backend: Where the episodes run (default: a ``LocalBackend`` of this process, closed
             afterwards); the outcomes are the same on every backend.
         batch_size: Episodes per batch.
+        physics: The physics profile (prediction, aiming and simulation).
         progress: Optional callback ``progress(done, total, info)`` over the N * K episodes.
     """
     start = time.perf_counter()
     if stimulus is None:
-        stimulus = predict_hitting_plane(balls)
+        stimulus = predict_hitting_plane(balls, physics=physics)
     n, k = len(balls), len(library)
     rows = np.repeat(np.arange(n), k)
     indices = np.tile(np.arange(k), n)
@@ -102,6 +108,7 @@ def oracle(
             stimulus=stimulus.subset(rows),
             generalize=generalize,
             batch_size=batch_size,
+            physics=physics,
             progress=progress,
         )
     finally:
@@ -128,4 +135,5 @@ def oracle(
         primitive_success=returned.mean(axis=0) if n else np.zeros(k),
         labels=labels,
         wall_time=time.perf_counter() - start,
+        physics=physics,
     )

@@ -41,8 +41,8 @@ RAY_MISSING = (
 #: Seconds to wait for a TCP connection to the cluster's address before giving up.
 CONNECT_TIMEOUT = 5.0
 
-# One simulator per worker process and thread count, reused by every task the worker runs.
-_WORKER_SIMULATORS: dict[int, BatchSimulator] = {}
+# One simulator per worker process, thread count and physics profile, reused by its tasks.
+_WORKER_SIMULATORS: dict[tuple[int, str], BatchSimulator] = {}
 
 
 def import_ray() -> Any:
@@ -92,11 +92,12 @@ def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
         ) from None
 
 
-def worker_simulator(threads: int) -> BatchSimulator:
-    """This process's ``BatchSimulator`` with ``threads`` threads (built on first use)."""
-    sim = _WORKER_SIMULATORS.get(threads)
+def worker_simulator(threads: int, physics: str) -> BatchSimulator:
+    """This process's ``BatchSimulator`` with ``threads`` threads under a physics profile."""
+    sim = _WORKER_SIMULATORS.get((threads, physics))
     if sim is None:
-        sim = _WORKER_SIMULATORS[threads] = BatchSimulator(nthread=threads)
+        sim = BatchSimulator(nthread=threads, physics=physics)
+        _WORKER_SIMULATORS[(threads, physics)] = sim
     return sim
 
 
@@ -107,7 +108,7 @@ def play_batch(
 
     Args:
         library: the primitive library.
-        batch: the episodes (balls, chosen primitives, predicted stimulus).
+        batch: the episodes (balls, chosen primitives, predicted stimulus, physics profile).
         generalize: adapt the chosen primitives to the predicted balls.
         threads: simulation threads (the CPUs the task holds).
 
@@ -120,7 +121,7 @@ def play_batch(
         np.asarray(batch.indices),
         stimulus=batch.stimulus,
         generalize=generalize,
-        simulator=worker_simulator(threads),
+        simulator=worker_simulator(threads, batch.physics),
     )
 
 
@@ -133,7 +134,8 @@ def split_batch(batch: EpisodeBatch, size: int | None) -> list[EpisodeBatch]:
     for lo in range(0, n, size):
         sl = slice(lo, min(lo + size, n))
         stimulus = None if batch.stimulus is None else batch.stimulus.subset(sl)
-        parts.append(EpisodeBatch(batch.balls.subset(sl), np.asarray(batch.indices)[sl], stimulus))
+        indices = np.asarray(batch.indices)[sl]
+        parts.append(EpisodeBatch(batch.balls.subset(sl), indices, stimulus, batch.physics))
     return parts
 
 

@@ -35,6 +35,7 @@ from tabletennis.errors import UsageError
 from tabletennis.evaluation import DEFAULT_BATCH_SIZE, play_policy, wilson_interval
 from tabletennis.io.files import atomic_write_text, remove_stale_temporaries
 from tabletennis.io.plots import learning_curve
+from tabletennis.physics.profiles import DEFAULT_PROFILE, LEGACY_PROFILE, PROFILES
 from tabletennis.policy.gating import (
     DEFAULT_TEMPERATURE,
     GatingPolicy,
@@ -67,7 +68,8 @@ class TrainingConfig:
         temperature: temperature of the 'distance' prior (m²).
         launcher: launcher preset of the training balls.
         balls_file: ball-state file to train on instead of the launcher (file order).
-        library_file: primitive library file (None: the default library).
+        library_file: primitive library file (None: the default library of ``physics``).
+        physics: the physics profile of every episode (``tabletennis.physics.profiles``).
         l2: L2 strength of the weighted logistic regression.
         entropy_loss: remedy: maximum loss of mean entropy per update (nats); None for plain REPS.
         reuse: remedy: re-use the samples of this many previous iterations (importance weights).
@@ -98,6 +100,7 @@ class TrainingConfig:
     launcher: str = "default"
     balls_file: str | None = None
     library_file: str | None = None
+    physics: str = DEFAULT_PROFILE
     l2: float = field(
         default=1e-3, metadata=option("L2 of the logistic regression", check="non-negative")
     )
@@ -153,6 +156,10 @@ class TrainingConfig:
             raise UsageError(f"temperature must be positive and finite, got {self.temperature}")
         if self.l2 < 0:
             raise UsageError(f"l2 must be >= 0, got {self.l2}")
+        if self.physics not in PROFILES:
+            raise UsageError(
+                f"unknown physics profile {self.physics!r}; known: {', '.join(PROFILES)}"
+            )
 
     @property
     def method(self) -> str:
@@ -203,7 +210,7 @@ class _State:
 def _load_library(config: TrainingConfig) -> PrimitiveLibrary:
     if config.library_file:
         return load_library(config.library_file)
-    return default_library()
+    return default_library(config.physics)
 
 
 def _buffer_to_json(buffer: list[dict[str, np.ndarray]]) -> list[dict[str, list]]:
@@ -252,7 +259,13 @@ def _read_checkpoint(out: Path, config: TrainingConfig) -> _State:
         raise UsageError(f"checkpoint {path} has version {doc.get('version')!r}")
     try:
         saved = dict(doc["config"])
+        saved.setdefault("physics", LEGACY_PROFILE)  # checkpoints from before the profiles
         current = json.loads(json.dumps(config.identity()))
+        if saved["physics"] != current["physics"]:
+            raise UsageError(
+                f"cannot resume {out}: the run used physics profile {saved['physics']!r}, "
+                f"not {current['physics']!r}"
+            )
         diff = sorted(k for k in set(saved) | set(current) if saved.get(k) != current.get(k))
         if diff:
             raise UsageError(f"cannot resume {out}: the run used different {', '.join(diff)}")
@@ -304,7 +317,7 @@ def _update_data(
 def _record(
     config: TrainingConfig, library: PrimitiveLibrary, policy: GatingPolicy, iteration: int
 ) -> None:
-    source = BallSource(config.launcher, config.balls_file)
+    source = BallSource(config.launcher, config.balls_file, config.physics)
     rng = np.random.default_rng([config.seed, iteration, 1_000_003])
     incoming = source.draw(iteration * config.record_episodes, config.record_episodes, rng)
     path = Path(config.out) / "recordings" / f"iteration_{iteration:04d}.rrd"
@@ -317,6 +330,7 @@ def _record(
         policy=policy,
         seed=config.seed,
         generalize=config.generalize,
+        physics=config.physics,
     )
 
 
@@ -335,14 +349,17 @@ def train(
         progress: ``progress(iteration, iterations, {"success_rate": …})`` after each iteration.
         library: the primitive library (default: ``config.library_file`` or the default one).
         backend: runs the batches (default ``LocalBackend()``).
-        source: where the balls come from (default: ``config.launcher`` / ``config.balls_file``).
+        source: where the balls come from (default: ``config.launcher`` / ``config.balls_file``
+            under ``config.physics``); its physics profile must be ``config.physics``.
 
     Returns:
         The ``TrainingResult``.
     """
     library = library if library is not None else _load_library(config)
-    source = source or BallSource(config.launcher, config.balls_file)
+    source = source or BallSource(config.launcher, config.balls_file, config.physics)
     source.check()
+    if source.physics != config.physics:
+        raise UsageError(f"ball source under {source.physics!r}, config under {config.physics!r}")
     out = Path(config.out) if config.out else None
     if out is not None:
         _make_out_folder(out)  # before any work: a bad --out is found at once
@@ -429,7 +446,11 @@ def train(
             progress(state.iteration, config.iterations, {"success_rate": metrics["success_rate"]})
 
     if out is not None:
-        final = replace(state.policy, name=f"trained({state.initial.name}, {config.method})")
+        final = replace(
+            state.policy,
+            name=f"trained({state.initial.name}, {config.method})",
+            physics=config.physics,
+        )
         final.save(out / "policy.json")
         learning_curve(state.metrics, out / "learning_curve.png", title=f"{config.method} REPS")
         state.policy = final

@@ -1,7 +1,8 @@
 import numpy as np
 
+from tabletennis.physics.flight import FlightModel
 from tabletennis.primitives.aiming import (
-    DRAG,
+    AIM_FLIGHT,
     LANDING_Z,
     aim_return,
     default_target,
@@ -13,12 +14,12 @@ from tabletennis.primitives.aiming import (
 
 def test_flight_without_drag_is_a_parabola():
     p, v = np.array([[1.5, 0.2, 1.0]]), np.array([[-4.0, 0.3, 2.0]])
-    ps, vs = fly(p, v, 0.5, drag=0.0)
+    ps, vs = fly(p, v, 0.5, FlightModel())
     np.testing.assert_allclose(ps[0, -1], p[0] + 0.5 * v[0] + 0.5 * np.array([0, 0, -9.81]) * 0.25)
     # drag decelerates by k v^2 along the velocity
-    _, vs = fly(p, v, 1e-3, drag=DRAG, n=1)
+    _, vs = fly(p, v, 1e-3, AIM_FLIGHT, n=1)
     acc = (vs[0, 1] - v[0]) / 1e-3
-    expected = np.array([0, 0, -9.81]) - DRAG * np.linalg.norm(v[0]) * v[0]
+    expected = np.array([0, 0, -9.81]) - AIM_FLIGHT.drag * np.linalg.norm(v[0]) * v[0]
     np.testing.assert_allclose(acc, expected, rtol=1e-2)
 
 
@@ -26,14 +27,14 @@ def test_outgoing_velocity_lands_on_target_with_drag():
     rng = np.random.default_rng(0)
     p = np.c_[np.full(20, 1.55), rng.uniform(-0.6, 0.6, 20), rng.uniform(0.85, 1.3, 20)]
     tgt = default_target(p)
-    v = outgoing_velocity(p, tgt, 0.55)
-    ps, _ = fly(p, v, 0.55, n=200)  # an independent, finer integration
+    v = outgoing_velocity(p, tgt, 0.55, AIM_FLIGHT)
+    ps, _ = fly(p, v, 0.55, AIM_FLIGHT, n=200)  # an independent, finer integration
     assert np.abs(ps[:, -1] - tgt).max() < 5e-3
     assert np.all(on_opponent_half(tgt))
     np.testing.assert_allclose(tgt[:, 2], LANDING_Z)
     # without drag correction the same ball lands short (DESIGN.md: ~36 cm)
     v0 = (tgt - p) / 0.55 - 0.5 * np.array([0, 0, -9.81]) * 0.55
-    short, _ = fly(p, v0, 0.55)
+    short, _ = fly(p, v0, 0.55, AIM_FLIGHT)
     assert np.all(short[:, -1, 0] > tgt[:, 0] + 0.1)
 
 

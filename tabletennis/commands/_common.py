@@ -1,4 +1,4 @@
-"""Arguments and helpers shared by several sub-commands: counts, ball sources, progress bars."""
+"""Arguments and helpers shared by sub-commands: counts, ball sources, physics, progress bars."""
 
 from __future__ import annotations
 
@@ -14,7 +14,10 @@ from tqdm import tqdm
 from tabletennis.backends import Backend, LocalBackend
 from tabletennis.config import OPTION
 from tabletennis.errors import UsageError
+from tabletennis.physics.profiles import DEFAULT_PROFILE, PROFILES
+from tabletennis.primitives.library import PrimitiveLibrary, default_library, load_library
 from tabletennis.ray_backend import RayBackend
+from tabletennis.stimulus.source import BallSource
 
 
 def _number(text: str, cast, accept, unparsable: str, out_of_range: str):
@@ -125,6 +128,35 @@ def add_ball_source_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_physics_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--physics NAME``: the physics profile of every simulated ball (one place for all)."""
+    parser.add_argument(
+        "--physics",
+        choices=tuple(PROFILES),
+        default=DEFAULT_PROFILE,
+        metavar="NAME",
+        help="physics profile of the ball's air and table contact: "
+        + "; ".join(f"{name}: {p.description}" for name, p in PROFILES.items())
+        + " (default: %(default)s)",
+    )
+
+
+def ball_source_from_args(args: argparse.Namespace) -> BallSource:
+    """The ``BallSource`` of ``--launcher``/``--balls`` under ``--physics``."""
+    return BallSource(
+        args.launcher,
+        str(args.balls) if getattr(args, "balls", None) else None,
+        getattr(args, "physics", DEFAULT_PROFILE),
+    )
+
+
+def library_from_args(args: argparse.Namespace) -> PrimitiveLibrary:
+    """``--library FILE``, else the packaged library of ``--physics``."""
+    if getattr(args, "library", None):
+        return load_library(args.library)
+    return default_library(getattr(args, "physics", DEFAULT_PROFILE))
+
+
 def add_policy_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``--policy FILE | --init NAME`` and ``--temperature`` (the gating to play)."""
     which = parser.add_mutually_exclusive_group()
@@ -144,10 +176,14 @@ def add_policy_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def add_library_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add ``--library FILE`` and ``--no-generalize``."""
+    """Add ``--library FILE``, ``--no-generalize`` and ``--physics NAME``."""
     parser.add_argument(
-        "--library", type=Path, metavar="FILE", help="primitive library (default: the packaged one)"
+        "--library",
+        type=Path,
+        metavar="FILE",
+        help="primitive library (default: the packaged one of the physics profile)",
     )
+    add_physics_argument(parser)
     parser.add_argument(
         "--no-generalize",
         action="store_true",

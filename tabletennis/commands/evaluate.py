@@ -19,14 +19,15 @@ from tabletennis.commands._common import (
     add_policy_arguments,
     add_threads_argument,
     backend_from_args,
+    ball_source_from_args,
+    library_from_args,
     positive_int,
     print_json,
     progress_bar,
 )
 from tabletennis.evaluation import DEFAULT_BATCH_SIZE, evaluate
 from tabletennis.policy.gating import DEFAULT_TEMPERATURE, GatingPolicy, initial_policy
-from tabletennis.primitives.library import PrimitiveLibrary, default_library, load_library
-from tabletennis.stimulus.source import BallSource
+from tabletennis.primitives.library import PrimitiveLibrary
 
 NAME = "evaluate"
 HELP = "headless success rate of a gating policy (Wilson interval, outcomes, per-primitive use)"
@@ -71,9 +72,9 @@ def load_policy(
 def run(args: argparse.Namespace) -> int:
     """Evaluate and print the result."""
     saved = GatingPolicy.load(args.policy) if args.policy is not None else None
-    library = load_library(args.library) if args.library else default_library()
+    library = library_from_args(args)
     policy = load_policy(args, library, saved)
-    source = BallSource(args.launcher, str(args.balls) if args.balls else None)
+    source = ball_source_from_args(args)
     backend = backend_from_args(args)
     bar = LazyBar(lambda: progress_bar(args.episodes, "evaluating", disable=args.json))
     try:
@@ -96,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
         print_json(result.to_dict())
         return 0
     lo, hi = result.ci95
-    print(f"policy {result.policy} on {result.source}, seed {args.seed}")
+    print(f"policy {result.policy} on {result.source}, physics {result.physics}, seed {args.seed}")
     print(
         f"success rate {result.success_rate:.4f} (95% CI {lo:.4f}-{hi:.4f}) over "
         f"{result.episodes} episodes, {result.episodes_per_second:.0f} episodes/s"

@@ -13,9 +13,18 @@ import argparse
 import logging
 from pathlib import Path
 
-from tabletennis.commands._common import check_output_file, print_json, progress_bar
+from tabletennis.commands._common import (
+    add_physics_argument,
+    check_output_file,
+    print_json,
+    progress_bar,
+)
 from tabletennis.errors import UsageError
-from tabletennis.primitives.library import DEFAULT_LIBRARY_PATH, generate_library, load_library
+from tabletennis.primitives.library import (
+    default_library_path,
+    generate_library,
+    load_library,
+)
 
 NAME = "library"
 HELP = "build (--out FILE), inspect and save the library of striking primitives"
@@ -30,8 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--library",
         type=Path,
         metavar="FILE",
-        help="inspect this library file (default: the packaged one)",
+        help="inspect this library file (default: the packaged one of --physics)",
     )
+    add_physics_argument(parser)
 
 
 def summary(library) -> dict:
@@ -47,6 +57,7 @@ def summary(library) -> dict:
         "hitting_times": [p.hitting_time for p in library.primitives],
         "fingerprint": library.fingerprint,
         "seed": library.seed,
+        "physics": library.physics,
         "rejected": [{"name": n, "reason": r} for n, r in library.rejected],
     }
 
@@ -61,19 +72,19 @@ def run(args: argparse.Namespace) -> int:
             logging.basicConfig(level=logging.WARNING, format="%(message)s")
         bar = progress_bar(0, "building library", unit="primitive", disable=args.json)
         try:
-            library = generate_library(seed=args.seed, progress=bar)
+            library = generate_library(seed=args.seed, physics=args.physics, progress=bar)
         finally:
             bar.close()
         path = library.save(args.out)
     else:
-        path = args.library or DEFAULT_LIBRARY_PATH
+        path = args.library or default_library_path(args.physics)
         library = load_library(path)
     info = summary(library) | {"path": str(path)}
     if args.json:
         print_json(info)
         return 0
     print(f"library {path}: {info['count']} primitives {info['strokes']}")
-    print(f"fingerprint {info['fingerprint']}, seed {info['seed']}")
+    print(f"fingerprint {info['fingerprint']}, seed {info['seed']}, physics {info['physics']}")
     for p in library.primitives:
         y, z = p.hitting_point[1], p.hitting_point[2]
         print(f"  {p.name:24s} hit at y {y:+.2f} z {z:.2f}  in {p.hitting_time:.2f} s")

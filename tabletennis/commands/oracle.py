@@ -20,13 +20,13 @@ from tabletennis.commands._common import (
     add_library_arguments,
     add_threads_argument,
     backend_from_args,
+    ball_source_from_args,
+    library_from_args,
     positive_int,
     print_json,
     progress_bar,
 )
 from tabletennis.oracle import oracle
-from tabletennis.primitives.library import default_library, load_library
-from tabletennis.stimulus.source import BallSource
 
 NAME = "oracle"
 HELP = "ceiling of selection: try every primitive on every ball (with/without generalisation)"
@@ -45,8 +45,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the oracle and print the result."""
-    library = load_library(args.library) if args.library else default_library()
-    source = BallSource(args.launcher, str(args.balls) if args.balls else None)
+    library = library_from_args(args)
+    source = ball_source_from_args(args)
     source.check()
     incoming = source.draw(0, args.episodes, np.random.default_rng([args.seed, 0]))
     total = args.episodes * len(library)
@@ -59,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
             stimulus=incoming.stimulus,
             generalize=not args.no_generalize,
             backend=backend,
+            physics=source.physics,
             progress=bar,
         )
     finally:
@@ -75,13 +76,17 @@ def run(args: argparse.Namespace) -> int:
         "wall_time_s": round(result.wall_time, 2),
         "simulated_episodes_per_second": round(total / max(result.wall_time, 1e-9), 1),
         "source": source.describe(),
+        "physics": source.physics,
         "library": library.fingerprint,
     }
     if args.json:
         print_json(info)
         return 0
     mode = "with" if result.generalize else "without"
-    print(f"oracle {mode} generalisation on {source.describe()}, seed {args.seed}")
+    print(
+        f"oracle {mode} generalisation on {source.describe()}, physics {source.physics}, "
+        f"seed {args.seed}"
+    )
     print(
         f"ceiling {result.success_rate:.3f} ({result.stimuli} balls x {result.primitives} "
         f"primitives), uniform random choice {result.random_rate:.3f}"

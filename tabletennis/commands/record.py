@@ -21,7 +21,9 @@ from tabletennis.commands._common import (
     add_library_arguments,
     add_policy_arguments,
     add_threads_argument,
+    ball_source_from_args,
     check_output_file,
+    library_from_args,
     positive_int,
     print_json,
     progress_bar,
@@ -35,8 +37,6 @@ from tabletennis.io import recording
 from tabletennis.io.episode_plot import save_episode_figure
 from tabletennis.physics.balls import IncomingBalls
 from tabletennis.physics.outcomes import Outcome
-from tabletennis.primitives.library import PrimitiveLibrary, default_library, load_library
-from tabletennis.stimulus.source import BallSource
 
 NAME = "record"
 HELP = "simulate episodes headlessly and record them to a Rerun .rrd file (and a picture)"
@@ -72,10 +72,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_library_arguments(parser)
     add_ball_source_arguments(parser)
     add_threads_argument(parser)
-
-
-def _library(path: Path | None) -> PrimitiveLibrary:
-    return load_library(path) if path is not None else default_library()
 
 
 def first_of_each_kind(labels: np.ndarray, *, with_success: bool) -> np.ndarray:
@@ -125,11 +121,9 @@ def run(args: argparse.Namespace) -> int:
     if args.png is not None:
         check_output_file(args.png, "--png")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    source = BallSource(
-        launcher=args.launcher, balls_file=str(args.balls) if args.balls is not None else None
-    )
+    source = ball_source_from_args(args)
     source.check()
-    library = _library(args.library)
+    library = library_from_args(args)
     policy = load_policy(args, library)  # as `evaluate` picks it: default the distance prior
     backend = LocalBackend(args.threads)  # one simulator for the evaluation and the recording
     stride = args.stride or recording.DEFAULT_STATE_STRIDE
@@ -152,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
         indices=indices,
         seed=args.seed,
         generalize=not args.no_generalize,
-        simulator=backend.simulator(),
+        simulator=backend.simulator(source.physics),
         state_stride=stride,
     )
     if evaluation is not None:

@@ -49,6 +49,7 @@ def config_from_args(args: argparse.Namespace) -> TrainingConfig:
         launcher=args.launcher,
         balls_file=str(args.balls) if args.balls else None,
         library_file=str(args.library) if args.library else None,
+        physics=args.physics,
         generalize=not args.no_generalize,
         resume=args.resume,
     )

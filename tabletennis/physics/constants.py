@@ -17,6 +17,9 @@ BALL_RADIUS = 0.020  # m
 BALL_MASS = 2.7e-3  # kg
 BALL_INERTIA = 7.2e-7  # kg m^2, thin hollow shell: 2/3 m r^2
 
+AIR_DENSITY = 1.225  # kg/m^3 (options.xml, for MuJoCo's ellipsoid fluid model)
+AIR_VISCOSITY = 1.8e-5  # Pa s (options.xml)
+
 HITTING_PLANE_X = 1.55  # m, the virtual hitting plane x = const where strokes meet the ball
 
 # The hitting region on the hitting plane that launcher presets aim at (DESIGN.md §4).

@@ -4,7 +4,9 @@ The models live in ``assets/tabletennis`` at the repository root; the package re
 ``tabletennis/assets`` (a symlink in a checkout, real files in an installed wheel, shipped as
 package data). Scenes: ``scene`` (table, net, floor, ball, arm), ``ball_scene`` (ball only, for
 predictions), ``paddle_scene`` (a free-floating paddle instead of the arm, for tests) and the
-part ``arm``.
+part ``arm``. ``load_model(name, profile=...)`` compiles a scene under a physics profile
+(``tabletennis.physics.profiles``: the ball's air and the ball-table contact), written into the
+MJCF spec before it compiles.
 """
 
 from __future__ import annotations
@@ -13,6 +15,14 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+
+from tabletennis.physics.profiles import (
+    BALL_GEOM,
+    PROFILES,
+    TABLE_PAIRS,
+    PhysicsProfile,
+    get_profile,
+)
 
 _PACKAGE_ASSETS = Path(__file__).resolve().parents[1] / "assets" / "tabletennis"
 _CHECKOUT_ASSETS = Path(__file__).resolve().parents[2] / "assets" / "tabletennis"
@@ -48,16 +58,51 @@ def scene_path(name: str = "scene") -> Path:
     return assets_dir() / f"{name}.xml"
 
 
-def load_model(name: str = "scene") -> mujoco.MjModel:
+def load_model(name: str = "scene", profile: str | PhysicsProfile | None = None) -> mujoco.MjModel:
     """Compile a scene into a fresh ``mujoco.MjModel`` (each call returns a new model).
 
     Args:
         name: One of ``SCENES``.
+        profile: the physics profile (a name in ``profiles.PROFILES`` or a profile; default
+            ``profiles.DEFAULT_PROFILE``): its ball fluid coefficients and ball-table contact
+            replace those of the MJCF files before compiling.
 
     Returns:
         The compiled model.
+
+    Raises:
+        UsageError: an unknown profile name.
     """
-    return mujoco.MjModel.from_xml_path(str(scene_path(name)))
+    chosen = get_profile(profile)
+    spec = mujoco.MjSpec.from_file(str(scene_path(name)))
+    chosen.apply(spec)
+    return spec.compile()
+
+
+def model_profile_values(model: mujoco.MjModel) -> dict[str, tuple[float, ...]]:
+    """The profile-controlled values of a compiled scene, as a profile names them.
+
+    Returns ``fluidcoef`` (the ball's five fluid coefficients) and the ball-table pair's
+    ``table_solref``, ``table_solimp``, ``table_friction`` and ``table_solreffriction`` (of the
+    pair with the robot's half), for checks that a model is under a given profile.
+    """
+    pair = model.pair(TABLE_PAIRS[0]).id
+    return {
+        "fluidcoef": tuple(float(x) for x in model.geom_fluid[model.geom(BALL_GEOM).id, 1:6]),
+        "table_solref": tuple(float(x) for x in model.pair_solref[pair]),
+        "table_solimp": tuple(float(x) for x in model.pair_solimp[pair]),
+        "table_friction": tuple(float(x) for x in model.pair_friction[pair]),
+        "table_solreffriction": tuple(float(x) for x in model.pair_solreffriction[pair]),
+    }
+
+
+def model_profile(model: mujoco.MjModel) -> str | None:
+    """The name of the profile a compiled scene is under, or None if it matches none."""
+    values = model_profile_values(model)
+    for name, profile in PROFILES.items():
+        if all(values[key] == tuple(getattr(profile, key)) for key in values):
+            return name
+    return None
 
 
 def home_state(model: mujoco.MjModel) -> np.ndarray:

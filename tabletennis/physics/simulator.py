@@ -29,6 +29,7 @@ from tabletennis.physics import scene
 from tabletennis.physics.balls import BallStates, initial_ball_states
 from tabletennis.physics.constants import TIMESTEP
 from tabletennis.physics.outcomes import EpisodeOutcomes, SensorLayout, label_sensordata
+from tabletennis.physics.profiles import get_profile
 from tabletennis.physics.runtime import capture_mujoco_warnings, default_threads
 
 #: Controls: an array (N or 1, T, nu), or a function ``(start, stop) -> (stop - start, T, nu)``
@@ -79,22 +80,47 @@ def _kept_frames(init: np.ndarray, states: np.ndarray, frames: np.ndarray) -> np
     return out
 
 
+def _scene_under(model: mujoco.MjModel | None, physics: str | None) -> tuple[mujoco.MjModel, str]:
+    """The model to simulate and the name of its physics profile.
+
+    Without a model, the scene compiled under ``physics`` (default profile if None); with one,
+    its profile is read from its values and must be ``physics`` when that is given.
+    """
+    if model is None:
+        name = get_profile(physics).name
+        return scene.load_model("scene", name), name
+    found = scene.model_profile(model)
+    if physics is not None and found != get_profile(physics).name:
+        raise ValueError(f"the model is under physics profile {found!r}, not {physics!r}")
+    return model, found or "custom"
+
+
 class BatchSimulator:
     """Runs batches of episodes with ``mujoco.rollout`` on a persistent thread pool.
 
     Args:
-        model: the scene (default: ``scene.load_model("scene")``); it needs the ``home`` keyframe,
-            the ball's free joint ``ball_free`` and the sensors of ``tabletennis.physics.outcomes``.
+        model: the scene (default: ``scene.load_model("scene", physics)``); it needs the
+            ``home`` keyframe, the ball's free joint ``ball_free`` and the sensors of
+            ``tabletennis.physics.outcomes``.
         nthread: simulation threads (default: one per core).
         chunk_size: episodes per rollout call; bounds the memory of the output buffers.
+        physics: the physics profile (default ``profiles.DEFAULT_PROFILE``); with a ``model``,
+            the profile it must be under (read from it when None).
+
+    Attributes:
+        physics: the name of the model's physics profile (``"custom"`` if it matches none).
     """
 
     def __init__(
-        self, model: mujoco.MjModel | None = None, nthread: int | None = None, chunk_size: int = 256
+        self,
+        model: mujoco.MjModel | None = None,
+        nthread: int | None = None,
+        chunk_size: int = 256,
+        physics: str | None = None,
     ) -> None:
         if chunk_size < 1:
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
-        self.model = scene.load_model("scene") if model is None else model
+        self.model, self.physics = _scene_under(model, physics)
         if abs(self.model.opt.timestep - TIMESTEP) > 1e-12:
             raise ValueError(f"model timestep {self.model.opt.timestep} != {TIMESTEP}")
         self.nthread = default_threads() if nthread is None else int(nthread)
@@ -223,6 +249,7 @@ def simulate_reference(
     controls: np.ndarray,
     *,
     model: mujoco.MjModel | None = None,
+    physics: str | None = None,
     keep_states: bool = False,
     state_stride: int = 1,
 ) -> SimulationResult:
@@ -231,14 +258,15 @@ def simulate_reference(
     Args:
         balls: the N balls at launch.
         controls: (N or 1, T, nu) actuator targets at every physics step.
-        model: the scene (default: ``scene.load_model("scene")``).
+        model: the scene (default: ``scene.load_model("scene", physics)``).
+        physics: the physics profile (as for ``BatchSimulator``).
         keep_states: also return the full physics states.
         state_stride: keep every ``state_stride``-th step (and the initial state).
 
     Returns:
         The outcomes (and states) of the N episodes.
     """
-    model = scene.load_model("scene") if model is None else model
+    model, _ = _scene_under(model, physics)
     n = len(balls)
     controls = _check_controls(controls, n, model.nu)
     nstep = controls.shape[1]

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -223,12 +223,15 @@ class GatingPolicy:
         features: the feature map φ.
         library_fingerprint: fingerprint of the library the primitives index into.
         name: a label (the initial policy it came from, or a file name).
+        physics: the physics profile it was trained under ("" for an untrained policy or a
+            file written before profiles existed); for the record.
     """
 
     weights: np.ndarray
     features: StimulusFeatures = field(default_factory=StimulusFeatures)
     library_fingerprint: str = ""
     name: str = ""
+    physics: str = ""
 
     def __post_init__(self) -> None:
         W = np.array(self.weights, dtype=float)
@@ -248,7 +251,7 @@ class GatingPolicy:
 
     def with_weights(self, weights: np.ndarray) -> GatingPolicy:
         """The same policy with new weights W."""
-        return GatingPolicy(weights, self.features, self.library_fingerprint, self.name)
+        return replace(self, weights=weights)
 
     def phi(self, stimulus: Stimulus) -> np.ndarray:
         """Features φ(s) of a batch of stimuli, (N, D)."""
@@ -293,6 +296,7 @@ class GatingPolicy:
             "library_fingerprint": self.library_fingerprint,
             "num_primitives": self.num_primitives,
             "name": self.name,
+            **({"physics": self.physics} if self.physics else {}),
             "features": self.features.to_dict(),
             "weights": self.weights.tolist(),
         }
@@ -314,7 +318,13 @@ class GatingPolicy:
         try:
             features = StimulusFeatures.from_dict(data["features"])
             weights = np.asarray(data["weights"], dtype=float)
-            policy = cls(weights, features, str(data["library_fingerprint"]), str(data["name"]))
+            policy = cls(
+                weights,
+                features,
+                str(data["library_fingerprint"]),
+                str(data["name"]),
+                str(data.get("physics", "")),
+            )
         except (KeyError, TypeError) as exc:
             raise UsageError(f"{source} is malformed: missing or bad field {exc}") from None
         if policy.num_primitives != data.get("num_primitives"):

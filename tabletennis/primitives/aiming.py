@@ -21,12 +21,14 @@ from tabletennis.physics.constants import (
     TABLE_LENGTH,
     TABLE_WIDTH,
 )
-from tabletennis.physics.flight import DRAG, fly, outgoing_velocity
+from tabletennis.physics.flight import FlightModel, fly, outgoing_velocity
 
 RESTITUTION = 0.8  # ball-paddle normal restitution (DESIGN.md §2)
 LANDING_Z = TABLE_HEIGHT + BALL_RADIUS  # ball centre height when it touches the table
 DEFAULT_TARGET_X = -0.75  # m, landing depth on the opponent's half (its middle is -0.685)
 DEFAULT_FLIGHT_TIME = 0.55  # s, from the hit to the landing
+#: The flight model of a return when none is given (gravity and drag 0.134 / m).
+AIM_FLIGHT = FlightModel(drag=0.134)
 
 
 @dataclass(frozen=True)
@@ -69,7 +71,7 @@ def aim_return(
     flight_time: np.ndarray | float = DEFAULT_FLIGHT_TIME,
     *,
     restitution: float = RESTITUTION,
-    drag: float = DRAG,
+    flight: FlightModel = AIM_FLIGHT,
 ) -> Aim:
     """The mirror law: paddle normal and velocity that return a ball onto a target.
 
@@ -79,7 +81,7 @@ def aim_return(
         target: Landing points (N, 3) or (3,); default :func:`default_target`.
         flight_time: Flight time(s) from the hit to the landing (s).
         restitution: Ball-paddle normal restitution e.
-        drag: Quadratic drag coefficient k (1/m) of the ball's flight.
+        flight: The flight model of the returned ball (a physics profile's ``flight``).
 
     Returns:
         The :class:`Aim` (normal facing the opponent, i.e. with a negative x component).
@@ -88,14 +90,14 @@ def aim_return(
     v_in = np.broadcast_to(np.asarray(velocity_in, dtype=float), p.shape)
     tgt = default_target(p) if target is None else target
     tf = np.broadcast_to(np.asarray(flight_time, dtype=float), p.shape[:1])
-    v_out = outgoing_velocity(p, tgt, tf, drag)
+    v_out = outgoing_velocity(p, tgt, tf, flight)
     dv = v_out - v_in
     normal = dv / np.linalg.norm(dv, axis=1, keepdims=True)
     speed = (np.sum(v_out * normal, axis=1) + restitution * np.sum(v_in * normal, axis=1)) / (
         1.0 + restitution
     )
     # height at the net: fly to the landing and interpolate where x crosses 0
-    ps, _ = fly(p, v_out, tf, drag)
+    ps, _ = fly(p, v_out, tf, flight)
     x = ps[..., 0]
     k = np.argmax(x <= 0.0, axis=1)
     k = np.clip(k, 1, x.shape[1] - 1)

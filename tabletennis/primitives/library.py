@@ -27,7 +27,9 @@ from tabletennis.errors import UsageError
 from tabletennis.io.files import atomic_write_text
 from tabletennis.physics.arm import HOME_QPOS, JOINT_LIMITS, VELOCITY_LIMITS
 from tabletennis.physics.constants import BALL_RADIUS, HITTING_PLANE_X, TIMESTEP
-from tabletennis.primitives.aiming import aim_return, default_target
+from tabletennis.physics.flight import FlightModel
+from tabletennis.physics.profiles import DEFAULT_PROFILE, LEGACY_PROFILE, get_profile
+from tabletennis.primitives.aiming import AIM_FLIGHT, aim_return, default_target
 from tabletennis.primitives.dmp import StrikingDMP
 from tabletennis.primitives.kinematics import joint_velocity, solve_ik
 from tabletennis.stimulus.launcher import PRESETS, launch
@@ -170,6 +172,11 @@ class PrimitiveLibrary:
         """Stroke type of each primitive."""
         return tuple(p.stroke for p in self.primitives)
 
+    @property
+    def physics(self) -> str:
+        """The physics profile it was generated under (files without one: ``LEGACY_PROFILE``)."""
+        return str(self.config.get("physics", LEGACY_PROFILE))
+
     def stacked(self, name: str) -> np.ndarray:
         """One attribute of every primitive stacked into an array (K, ...)."""
         return np.array([getattr(p, name) for p in self.primitives])
@@ -232,11 +239,23 @@ def load_library(path: str | os.PathLike) -> PrimitiveLibrary:
 
 
 DEFAULT_LIBRARY_PATH = Path(__file__).resolve().parents[1] / "data" / "default_library.json"
+#: The packaged library of each physics profile (generated under it with seed 0).
+LIBRARY_PATHS = {
+    LEGACY_PROFILE: DEFAULT_LIBRARY_PATH,
+    "sysid": DEFAULT_LIBRARY_PATH.with_name("default_library-sysid.json"),
+}
 
 
-def default_library() -> PrimitiveLibrary:
-    """The library shipped with the package (``tabletennis/data/default_library.json``)."""
-    return load_library(DEFAULT_LIBRARY_PATH)
+def default_library_path(physics: str = DEFAULT_PROFILE) -> Path:
+    """The packaged library file of a physics profile (the ``ittf`` one where none is shipped)."""
+    name = get_profile(physics).name
+    path = LIBRARY_PATHS.get(name, DEFAULT_LIBRARY_PATH)
+    return path if path.is_file() else DEFAULT_LIBRARY_PATH
+
+
+def default_library(physics: str = DEFAULT_PROFILE) -> PrimitiveLibrary:
+    """The library shipped with the package for a physics profile (``default_library_path``)."""
+    return load_library(default_library_path(physics))
 
 
 def stroke_check(
@@ -262,13 +281,15 @@ def stroke_check(
     return None
 
 
-def nominal_incoming_velocity(points: np.ndarray, seed: int = 0, n: int = 1500) -> np.ndarray:
+def nominal_incoming_velocity(
+    points: np.ndarray, seed: int = 0, n: int = 1500, physics: str = DEFAULT_PROFILE
+) -> np.ndarray:
     """The typical incoming ball velocity at hitting points (K, 3) under the default launcher.
 
     A Gaussian-kernel average (bandwidth 0.12 m in y and z) of the predicted hitting-plane
-    velocities of ``n`` serves of the default launcher preset.
+    velocities of ``n`` serves of the default launcher preset under the physics profile.
     """
-    stim = launch(PRESETS["default"], n, seed).stimulus
+    stim = launch(PRESETS["default"], n, seed, physics).stimulus
     pos, vel = stim.position[stim.valid], stim.velocity[stim.valid]
     d2 = ((points[:, None, 1:] - pos[None, :, 1:]) ** 2).sum(-1)
     w = np.exp(-0.5 * d2 / 0.12**2) + 1e-300
@@ -285,11 +306,12 @@ def make_primitive(
     q_seed: np.ndarray | None = None,
     restarts: int = 12,
     seed: int = 0,
+    flight: FlightModel = AIM_FLIGHT,
 ) -> Primitive | str:
-    """Build one primitive, or return the reason why it is infeasible."""
+    """Build one primitive (the return flying under ``flight``), or the reason it is infeasible."""
     hp = np.asarray(hitting_point, dtype=float)
     v_in = np.asarray(ball_velocity, dtype=float)
-    aim = aim_return(hp[None], v_in[None], default_target(hp[None]), flight_time)
+    aim = aim_return(hp[None], v_in[None], default_target(hp[None]), flight_time, flight=flight)
     normal = aim.normal[0]
     face = normal if stroke == "forehand" else -normal
     paddle_centre = hp - CONTACT_OFFSET * normal
@@ -324,6 +346,7 @@ def generate_library(
     *,
     seed: int = 0,
     incoming: Callable[[np.ndarray], np.ndarray] | None = None,
+    physics: str = DEFAULT_PROFILE,
     progress: Callable[[int, int, dict], None] | None = None,
 ) -> PrimitiveLibrary:
     """Generate a library over a grid of hitting points and both stroke types.
@@ -333,6 +356,8 @@ def generate_library(
         seed: Seed of the launcher sample (nominal incoming velocities) and the IK restarts.
         incoming: Maps hitting points (K, 3) to nominal incoming velocities (K, 3); default
             :func:`nominal_incoming_velocity` of the default launcher.
+        physics: The physics profile: the incoming balls' flight and the returns' aiming
+            (recorded in the library's ``config``).
         progress: Optional callback ``progress(done, total, info)``.
 
     Returns:
@@ -347,11 +372,12 @@ def generate_library(
                 cands.append((stroke, np.array([HITTING_PLANE_X, y, z])))
     points = np.array([c[1] for c in cands])
     if incoming is None:
-        velocities = nominal_incoming_velocity(points, seed=seed)
+        velocities = nominal_incoming_velocity(points, seed=seed, physics=physics)
     else:
         velocities = np.asarray(incoming(points), dtype=float)
     # continuation: each stroke's grid is solved from the outside in, every IK seeded with the
     # solution of its outer neighbour at the same height, so the configurations vary smoothly
+    flight = get_profile(physics).flight
     order = sorted(range(len(cands)), key=lambda k: (cands[k][0], -abs(cands[k][1][1])))
     solved: dict[tuple[str, float], np.ndarray] = {}
     results: dict[int, Primitive | str] = {}
@@ -362,6 +388,7 @@ def generate_library(
             name, stroke, hp, velocities[k], config.flight_time, restarts=config.restarts,
             q_seed=solved.get((stroke, float(hp[2]))),
             seed=int(np.random.default_rng([seed, k]).integers(2**31)),
+            flight=flight,
         )  # fmt: skip
         if isinstance(result, str):
             LOG.warning("dropping primitive %s: %s", name, result)
@@ -381,6 +408,7 @@ def generate_library(
         "z": list(config.z),
         "flight_time": config.flight_time,
         "restarts": config.restarts,
+        "physics": get_profile(physics).name,
     }
     return PrimitiveLibrary(
         primitives=tuple(prims), rejected=tuple(rejected), config=cfg, seed=seed

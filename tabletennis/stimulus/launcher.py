@@ -1,12 +1,13 @@
 """The launcher: seeded serves from the opponent's end, or real rally balls, with their stimulus.
 
 A serve is launched at t = 0 from a point behind the opponent's end line (x < -1.37) towards the
-robot. Every serve that ``launch`` returns has been simulated (ball only, the calibrated
-contacts of the scene): its first contact is one bounce on the robot's half, and it then
-crosses the virtual hitting plane ``x = HITTING_PLANE_X`` inside the hitting region
-(``constants.HITTING_REGION_Y`` x ``HITTING_REGION_Z``) no later than ``MAX_ARRIVAL_TIME`` s after
-launch. Candidates that miss are redrawn from the same generator, so the same seed gives the same
-serves. The prediction made to accept them is returned with them (``IncomingBalls``).
+robot. Every serve that ``launch`` returns has been simulated (ball only, under the physics
+profile in force, ``tabletennis.physics.profiles``): its first contact is one bounce on the
+robot's half, and it then crosses the virtual hitting plane ``x = HITTING_PLANE_X`` inside the
+hitting region (``constants.HITTING_REGION_Y`` x ``HITTING_REGION_Z``) no later than
+``MAX_ARRIVAL_TIME`` s after launch. Candidates that miss are redrawn from the same generator, so
+the same seed gives the same serves. The prediction made to accept them is returned with them
+(``IncomingBalls``).
 
 The ranges of the parametric serves live in one place, ``PRESETS`` (see ``LauncherPreset`` for
 the meaning of each range). The preset ``rally`` replays real incoming balls
@@ -25,7 +26,8 @@ import numpy as np
 from tabletennis.errors import UsageError
 from tabletennis.physics.balls import BallStates, IncomingBalls
 from tabletennis.physics.constants import BALL_RADIUS, HITTING_PLANE_X, TABLE_HEIGHT
-from tabletennis.physics.flight import outgoing_velocity
+from tabletennis.physics.flight import FlightModel, outgoing_velocity
+from tabletennis.physics.profiles import DEFAULT_PROFILE
 from tabletennis.stimulus.prediction import predict_hitting_plane
 from tabletennis.stimulus.rally import rally_pool, resolve_source
 
@@ -40,7 +42,8 @@ class LauncherPreset:
         z: launch height (m above the floor; the table top is at 0.76).
         flight_time: time from the launch to the aimed bounce (s); it sets the speed.
         bounce_x: where the serve is aimed to bounce on the robot's half (m along x). The launch
-            velocity carries a ball with gravity and drag (``aiming.outgoing_velocity``) to this
+            velocity carries a ball with gravity and drag (``SERVE_FLIGHT``, the same for every
+            physics profile, so that a seed draws the same candidates under each) to this
             bounce point in ``flight_time``; spin (not in that model) moves the real bounce a
             little, and the simulation check keeps the serves that bounce on the robot's half
             and reach the hitting region.
@@ -63,6 +66,10 @@ class LauncherPreset:
     description: str = ""
     source: str | None = None
 
+
+#: The flight model that turns a preset's aimed bounce into a launch velocity: part of the
+#: presets' definition (gravity and a drag of 0.134 / m, no spin), not of a physics profile.
+SERVE_FLIGHT = FlightModel(drag=0.134)
 
 #: The named serve distributions; ``rally`` replays the real ball states.
 PRESETS: dict[str, LauncherPreset] = {
@@ -114,7 +121,7 @@ def sample_serves(preset: LauncherPreset, n: int, rng: np.random.Generator) -> B
         axis=1,
     )
     position = np.stack([x, y, z], axis=1)
-    velocity = outgoing_velocity(position, bounce, flight_time)
+    velocity = outgoing_velocity(position, bounce, flight_time, SERVE_FLIGHT)
     heading = np.stack([np.cos(azimuth), np.sin(azimuth), np.zeros(n)], axis=1)
     across = np.cross(np.array([0, 0, 1.0]), heading)  # topspin axis for this heading
     spin = topspin[:, None] * across + sidespin[:, None] * np.array([0, 0, 1.0])
@@ -122,7 +129,10 @@ def sample_serves(preset: LauncherPreset, n: int, rng: np.random.Generator) -> B
 
 
 def launch(
-    preset: str | LauncherPreset, n: int, rng: int | Sequence[int] | np.random.Generator
+    preset: str | LauncherPreset,
+    n: int,
+    rng: int | Sequence[int] | np.random.Generator,
+    physics: str = DEFAULT_PROFILE,
 ) -> IncomingBalls:
     """Launch n balls from a preset, reproducibly, with their predicted hitting-plane crossing.
 
@@ -130,11 +140,12 @@ def launch(
         preset: a name in ``PRESETS`` or a ``LauncherPreset``.
         n: number of balls (>= 0).
         rng: a seed, a seed sequence (e.g. ``[seed, batch]``) or a numpy Generator.
+        physics: the physics profile under which serves are accepted and predicted.
 
     Returns:
-        n balls at t = 0 and their stimulus; each bounces once on the robot's half and reaches
-        the hitting plane (inside the hitting region for parametric presets) by
-        ``MAX_ARRIVAL_TIME``.
+        n balls at t = 0 and their stimulus (under ``physics``); each bounces once on the
+        robot's half and reaches the hitting plane (inside the hitting region for parametric
+        presets) by ``MAX_ARRIVAL_TIME``.
 
     Raises:
         UsageError: an unknown preset name, a negative n, or a preset that almost never hits.
@@ -148,17 +159,17 @@ def launch(
     gen = _generator(rng)
     if n == 0:
         none = BallStates.concatenate([])
-        return IncomingBalls(none, predict_hitting_plane(none))
+        return IncomingBalls(none, predict_hitting_plane(none, physics=physics))
     if preset.source is not None:
-        pool = rally_pool(str(resolve_source(preset.source)))
+        pool = rally_pool(str(resolve_source(preset.source)), physics)
         balls = pool.subset(gen.choice(len(pool), size=n, replace=n > len(pool)))
-        return IncomingBalls(balls, predict_hitting_plane(balls))
+        return IncomingBalls(balls, predict_hitting_plane(balls, physics=physics))
     accepted: list[IncomingBalls] = []
     count, tried = 0, 0
     while count < n:
         batch = max(16, math.ceil(1.3 * (n - count)))
         candidates = sample_serves(preset, batch, gen)
-        stimulus = predict_hitting_plane(candidates)
+        stimulus = predict_hitting_plane(candidates, physics=physics)
         keep = stimulus.in_region()
         accepted.append(IncomingBalls(candidates, stimulus).subset(keep))
         count += int(keep.sum())
@@ -169,7 +180,10 @@ def launch(
 
 
 def launch_balls(
-    preset: str | LauncherPreset, n: int, rng: int | Sequence[int] | np.random.Generator
+    preset: str | LauncherPreset,
+    n: int,
+    rng: int | Sequence[int] | np.random.Generator,
+    physics: str = DEFAULT_PROFILE,
 ) -> BallStates:
-    """The balls of ``launch(preset, n, rng)``, without their stimulus."""
-    return launch(preset, n, rng).balls
+    """The balls of ``launch(preset, n, rng, physics)``, without their stimulus."""
+    return launch(preset, n, rng, physics).balls

@@ -1,7 +1,8 @@
 """Where and when each incoming ball crosses the hitting plane: the ball-only prediction.
 
-The balls fly alone in ``ball_scene`` (the same air and contacts as the full scene, no arm) in
-segments of ``mujoco.rollout``; a ball stops being simulated once its prediction is decided.
+The balls fly alone in ``ball_scene`` (the same air and contacts as the full scene, no arm), under
+the physics profile in force, in segments of ``mujoco.rollout``; a ball stops being simulated once
+its prediction is decided.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from tabletennis.physics import scene
 from tabletennis.physics.balls import BallStates, Stimulus, initial_ball_states
 from tabletennis.physics.constants import HITTING_PLANE_X, MAX_ARRIVAL_TIME, TIMESTEP
 from tabletennis.physics.outcomes import SensorLayout
+from tabletennis.physics.profiles import DEFAULT_PROFILE, get_profile
 from tabletennis.physics.runtime import capture_mujoco_warnings, default_threads
 
 #: Length of the ball-only prediction (s): long enough for every accepted arrival.
@@ -26,9 +28,9 @@ PREDICTION_SEGMENTS = (384, 96)
 
 
 @functools.cache
-def _ball_model() -> mujoco.MjModel:
-    """The ball-only scene, compiled once (18 ms a compile; rollouts only read it)."""
-    return scene.load_model("ball_scene")
+def _ball_model(physics: str) -> mujoco.MjModel:
+    """The ball-only scene under a profile, compiled once per profile (rollouts only read it)."""
+    return scene.load_model("ball_scene", physics)
 
 
 def _crossings(x: np.ndarray, contact: np.ndarray) -> dict[str, np.ndarray]:
@@ -144,7 +146,9 @@ def _ball_trajectories(
     return traj, x, contact
 
 
-def predict_hitting_plane(balls: BallStates, *, nthread: int | None = None) -> Stimulus:
+def predict_hitting_plane(
+    balls: BallStates, *, physics: str = DEFAULT_PROFILE, nthread: int | None = None
+) -> Stimulus:
     """Predict where and when each ball crosses the hitting plane (ball-only simulation).
 
     The balls fly in ``ball_scene`` (same air and contacts as the full scene, no arm) for
@@ -153,13 +157,14 @@ def predict_hitting_plane(balls: BallStates, *, nthread: int | None = None) -> S
 
     Args:
         balls: the launched balls.
+        physics: the physics profile (``tabletennis.physics.profiles.PROFILES``).
         nthread: rollout threads (default: one per core).
 
     Returns:
         The stimulus of every ball (``valid`` false where it does not bounce once on the
         robot's half before crossing, touches anything else first, or never crosses).
     """
-    model = _ball_model()
+    model = _ball_model(get_profile(physics).name)
     n = len(balls)
     nstep = round(PREDICTION_HORIZON / TIMESTEP)
     layout = SensorLayout.from_model(model)

@@ -23,6 +23,7 @@ from tabletennis.io.files import atomic_write_bytes
 from tabletennis.physics import scene
 from tabletennis.physics.balls import BallStates
 from tabletennis.physics.constants import MAX_ARRIVAL_TIME, TABLE_HEIGHT
+from tabletennis.physics.profiles import DEFAULT_PROFILE, get_profile
 from tabletennis.stimulus.prediction import predict_hitting_plane
 
 #: The real rally ball states shipped with the package.
@@ -106,16 +107,19 @@ def _cache_dir() -> Path:
 
 
 @functools.cache
-def rally_pool(path: str) -> BallStates:
+def rally_pool(path: str, physics: str = DEFAULT_PROFILE) -> BallStates:
     """The balls of a ball-states file that bounce on the robot's half and reach the plane.
 
-    Simulating all 6,544 real balls takes tens of seconds, so the kept indices are cached on
-    disk (``$XDG_CACHE_HOME/tabletennis``), keyed by the file's contents and every model file:
-    any change to the physics recomputes them.
+    Which balls do depends on the physics profile (``physics``). Simulating all 6,544 real
+    balls takes tens of seconds, so the kept indices are cached on disk
+    (``$XDG_CACHE_HOME/tabletennis``), keyed by the file's contents, every model file and the
+    profile's values: any change to the physics recomputes them.
     """
+    profile = get_profile(physics)
     balls = load_ball_states(path)
     key = _fingerprint(balls.position, balls.velocity, balls.spin)[:16] + _models_fingerprint()
-    cache = _cache_dir() / f"rally-keep-{key}.npy"
+    key += hashlib.sha1(repr(profile).encode()).hexdigest()[:8]
+    cache = _cache_dir() / f"rally-keep-{profile.name}-{key}.npy"
     try:
         keep = np.load(cache)
     except (OSError, ValueError):
@@ -123,7 +127,7 @@ def rally_pool(path: str) -> BallStates:
     if keep is None or keep.shape != (len(balls),) or keep.dtype != bool:
         keep = np.zeros(len(balls), dtype=bool)
         towards = balls.velocity[:, 0] > 0  # balls flying away from the robot never arrive
-        stimulus = predict_hitting_plane(balls.subset(towards))
+        stimulus = predict_hitting_plane(balls.subset(towards), physics=profile.name)
         keep[towards] = stimulus.valid & (stimulus.time <= MAX_ARRIVAL_TIME)
         try:
             buffer = io.BytesIO()

@@ -14,6 +14,7 @@ import numpy as np
 
 from tabletennis.errors import UsageError
 from tabletennis.physics.balls import BallStates, IncomingBalls
+from tabletennis.physics.profiles import DEFAULT_PROFILE, PROFILES
 from tabletennis.stimulus.launcher import PRESETS, launch
 from tabletennis.stimulus.prediction import predict_hitting_plane
 from tabletennis.stimulus.rally import load_ball_states
@@ -33,17 +34,24 @@ class BallSource:
             ``balls_file``).
         balls_file: JSON file of ball states (format of ``shared/data/ball-states``); episodes
             beyond its length wrap around to its start.
+        physics: the physics profile under which the balls are accepted and predicted
+            (``tabletennis.physics.profiles.PROFILES``).
     """
 
     launcher: str = "default"
     balls_file: str | None = None
+    physics: str = DEFAULT_PROFILE
 
     def describe(self) -> str:
         """A short label: 'launcher:NAME' or 'balls:FILE'."""
         return f"balls:{self.balls_file}" if self.balls_file else f"launcher:{self.launcher}"
 
     def check(self) -> None:
-        """Raise UsageError for an unknown preset or an unreadable balls file."""
+        """Raise UsageError for an unknown preset, profile or an unreadable balls file."""
+        if self.physics not in PROFILES:
+            raise UsageError(
+                f"unknown physics profile {self.physics!r}; known: {', '.join(PROFILES)}"
+            )
         if self.balls_file:
             if not Path(self.balls_file).is_file():
                 raise UsageError(f"balls file {self.balls_file} does not exist")
@@ -58,5 +66,5 @@ class BallSource:
         if self.balls_file:
             balls = _load_balls(str(self.balls_file))
             rows = balls.subset((start + np.arange(n)) % len(balls))
-            return IncomingBalls(rows, predict_hitting_plane(rows))
-        return launch(self.launcher, n, rng)
+            return IncomingBalls(rows, predict_hitting_plane(rows, physics=self.physics))
+        return launch(self.launcher, n, rng, self.physics)
