@@ -23,7 +23,6 @@ from tabletennis.physics.outcomes import EpisodeOutcomes
 from tabletennis.physics.profiles import get_profile
 from tabletennis.physics.simulator import BatchSimulator, SimulationResult
 from tabletennis.policy.gating import GatingPolicy
-from tabletennis.primitives.aiming import AIM_FLIGHT
 from tabletennis.primitives.library import PrimitiveLibrary
 from tabletennis.primitives.strokes import controls_from_plan, plan_strokes
 from tabletennis.stimulus.prediction import predict_hitting_plane
@@ -65,8 +64,8 @@ def simulate_episodes(
     physics = _physics_of(simulator, physics)
     if stimulus is None:
         stimulus = predict_hitting_plane(balls, physics=physics)
-    flight = AIM_FLIGHT
-    plan = plan_strokes(library, indices, stimulus, generalize=generalize, flight=flight)
+    aiming = get_profile(physics).aiming
+    plan = plan_strokes(library, indices, stimulus, generalize=generalize, aiming=aiming)
     invalid = np.asarray(stimulus.valid, dtype=bool) & ~plan.feasible
     own = simulator is None
     sim = BatchSimulator(physics=physics) if own else simulator

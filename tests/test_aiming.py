@@ -1,8 +1,8 @@
 import numpy as np
 
 from tabletennis.physics.flight import FlightModel
+from tabletennis.physics.profiles import LEGACY_AIMING
 from tabletennis.primitives.aiming import (
-    AIM_FLIGHT,
     LANDING_Z,
     aim_return,
     default_target,
@@ -10,6 +10,8 @@ from tabletennis.primitives.aiming import (
     on_opponent_half,
     outgoing_velocity,
 )
+
+AIM_FLIGHT = LEGACY_AIMING.flight
 
 
 def test_flight_without_drag_is_a_parabola():

@@ -21,7 +21,7 @@ TOP = TABLE_HEIGHT + BALL_RADIUS  # ball centre height when it touches the table
 
 @pytest.fixture(scope="module")
 def model():
-    return scene.load_model("paddle_scene")
+    return scene.load_model("paddle_scene", "ittf")  # the calibration is the ittf profile
 
 
 def simulate(model, position, velocity, spin=None, nstep=100, paddle=None):

@@ -50,6 +50,29 @@ class FlightModel:
         return -(rate + self.linear_spin_decay) * w
 
 
+#: Spin the paddle gives a return, as a fraction of rolling on the incoming velocity along the
+#: blade (``omega = grip * n x v_t / r``), and the fraction of that velocity the ball keeps:
+#: measured on mirror-law hits of the free paddle (medians 0.84-0.94 and 0.76-0.83 under both
+#: profiles; direction within 3 degrees); the ball-paddle contact is the same in every profile.
+PADDLE_GRIP = 0.9
+PADDLE_KEPT = 0.8
+
+
+@dataclass(frozen=True)
+class AimingModel:
+    """What the aiming of a return assumes: its flight, and the paddle's grip on the ball.
+
+    Attributes:
+        flight: the returned ball's flight model.
+        grip: spin given by the paddle (fraction of rolling; 0: none).
+        kept: fraction of the incoming velocity along the blade the ball keeps (1: all).
+    """
+
+    flight: FlightModel
+    grip: float = 0.0
+    kept: float = 1.0
+
+
 def fly(
     position: np.ndarray,
     velocity: np.ndarray,

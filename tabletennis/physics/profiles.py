@@ -24,7 +24,13 @@ Profiles:
   calibration.
 
 ``PhysicsProfile.flight`` gives the matching point-mass flight model (drag, Magnus lift net of
-the added-mass term, spin decay) for planning (``tabletennis.physics.flight``).
+the added-mass term, spin decay; ``tabletennis.physics.flight``), and ``PhysicsProfile.aiming``
+what the aiming of a return assumes: for ``sysid`` that flight model and the spin the paddle
+gives the ball; for ``ittf`` the drag-only, frictionless mirror law that the packaged library and
+every published result were made with (``LEGACY_AIMING``), so that today's results stay bit for
+bit. Measured with the free paddle (``scripts/compare_physics.py``), the full model changes the
+``ittf`` landing error by under 2 cm (median), while under ``sysid`` it halves it (28 -> 13 cm on
+nospin serves), so that the landing error no longer depends on the profile.
 """
 
 from __future__ import annotations
@@ -42,7 +48,7 @@ from tabletennis.physics.constants import (
     BALL_MASS,
     BALL_RADIUS,
 )
-from tabletennis.physics.flight import FlightModel
+from tabletennis.physics.flight import PADDLE_GRIP, PADDLE_KEPT, AimingModel, FlightModel
 
 #: The ball geom whose fluid coefficients a profile sets.
 BALL_GEOM = "ball"
@@ -64,6 +70,8 @@ class PhysicsProfile:
         table_friction: ball-table ``friction`` (5 values, condim 3 uses the first two).
         table_solreffriction: ball-table ``solreffriction``.
         source: where the values come from (attribution).
+        full_aiming: aim returns with this profile's flight model and the paddle's spin
+            (``PADDLE_GRIP``); False: ``LEGACY_AIMING``.
     """
 
     name: str
@@ -74,6 +82,7 @@ class PhysicsProfile:
     table_friction: tuple[float, float, float, float, float]
     table_solreffriction: tuple[float, float]
     source: str = ""
+    full_aiming: bool = True
 
     def apply(self, spec: mujoco.MjSpec) -> None:
         """Write the profile into an MJCF spec (the ball geom and the ball-table pairs it has).
@@ -111,6 +120,16 @@ class PhysicsProfile:
             linear_spin_decay=math.pi * (2 * r) ** 3 * AIR_VISCOSITY / BALL_INERTIA,
         )
 
+    @property
+    def aiming(self) -> AimingModel:
+        """What the aiming of a return assumes under this profile (see the module docstring)."""
+        if not self.full_aiming:
+            return LEGACY_AIMING
+        return AimingModel(self.flight, grip=PADDLE_GRIP, kept=PADDLE_KEPT)
+
+
+#: The aiming of a return before the profiles: gravity and drag 0.134 / m, no spin, no grip.
+LEGACY_AIMING = AimingModel(FlightModel(drag=0.134))
 
 _ATTRIBUTION = (
     "system-identified MuJoCo ball and table of google-deepmind/competitive_robot_table_tennis "
@@ -128,6 +147,7 @@ PROFILES: dict[str, PhysicsProfile] = {
         table_friction=(0.15, 0.15, 0.005, 0.0001, 0.0001),
         table_solreffriction=(-1e6, -1000.0),
         source="tests/test_calibration.py, DESIGN.md §2",
+        full_aiming=False,
     ),
     "sysid": PhysicsProfile(
         name="sysid",

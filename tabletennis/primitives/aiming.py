@@ -21,14 +21,13 @@ from tabletennis.physics.constants import (
     TABLE_LENGTH,
     TABLE_WIDTH,
 )
-from tabletennis.physics.flight import FlightModel, fly, outgoing_velocity
+from tabletennis.physics.flight import AimingModel, fly, outgoing_velocity
+from tabletennis.physics.profiles import LEGACY_AIMING
 
 RESTITUTION = 0.8  # ball-paddle normal restitution (DESIGN.md §2)
 LANDING_Z = TABLE_HEIGHT + BALL_RADIUS  # ball centre height when it touches the table
 DEFAULT_TARGET_X = -0.75  # m, landing depth on the opponent's half (its middle is -0.685)
 DEFAULT_FLIGHT_TIME = 0.55  # s, from the hit to the landing
-#: The flight model of a return when none is given (gravity and drag 0.134 / m).
-AIM_FLIGHT = FlightModel(drag=0.134)
 
 
 @dataclass(frozen=True)
@@ -71,9 +70,17 @@ def aim_return(
     flight_time: np.ndarray | float = DEFAULT_FLIGHT_TIME,
     *,
     restitution: float = RESTITUTION,
-    flight: FlightModel = AIM_FLIGHT,
+    model: AimingModel = LEGACY_AIMING,
+    iterations: int = 3,
 ) -> Aim:
     """The mirror law: paddle normal and velocity that return a ball onto a target.
+
+    The return flies under ``model.flight``. With ``model.grip`` and ``model.kept`` the paddle's
+    friction is modelled too: the ball leaves with the spin ``grip * n x v_t / r`` (``v_t``: the
+    incoming velocity along the blade) and keeps ``kept * v_t`` along the blade, so the normal is
+    ``n ∝ v_out - kept v_in`` and the return flies with that spin (Magnus lift); the spin and the
+    normal are found by ``iterations`` fixed-point steps. ``grip = 0, kept = 1`` is the
+    frictionless mirror law.
 
     Args:
         position: Hitting points (N, 3) (the ball's centre at the hit).
@@ -81,7 +88,8 @@ def aim_return(
         target: Landing points (N, 3) or (3,); default :func:`default_target`.
         flight_time: Flight time(s) from the hit to the landing (s).
         restitution: Ball-paddle normal restitution e.
-        flight: The flight model of the returned ball (a physics profile's ``flight``).
+        model: What the aiming assumes (a physics profile's ``aiming``).
+        iterations: Fixed-point steps for the spin (one when ``model.grip`` is 0).
 
     Returns:
         The :class:`Aim` (normal facing the opponent, i.e. with a negative x component).
@@ -90,14 +98,20 @@ def aim_return(
     v_in = np.broadcast_to(np.asarray(velocity_in, dtype=float), p.shape)
     tgt = default_target(p) if target is None else target
     tf = np.broadcast_to(np.asarray(flight_time, dtype=float), p.shape[:1])
-    v_out = outgoing_velocity(p, tgt, tf, flight)
-    dv = v_out - v_in
-    normal = dv / np.linalg.norm(dv, axis=1, keepdims=True)
+    flight, grip, kept = model.flight, model.grip, model.kept
+    spin = None
+    for _ in range(iterations if grip else 1):
+        v_out = outgoing_velocity(p, tgt, tf, flight, spin=spin)
+        dv = v_out - kept * v_in
+        normal = dv / np.linalg.norm(dv, axis=1, keepdims=True)
+        if grip:
+            tangential = v_in - np.sum(v_in * normal, axis=1, keepdims=True) * normal
+            spin = grip * np.cross(normal, tangential) / BALL_RADIUS
     speed = (np.sum(v_out * normal, axis=1) + restitution * np.sum(v_in * normal, axis=1)) / (
         1.0 + restitution
     )
     # height at the net: fly to the landing and interpolate where x crosses 0
-    ps, _ = fly(p, v_out, tf, flight)
+    ps, _ = fly(p, v_out, tf, flight, spin=spin)
     x = ps[..., 0]
     k = np.argmax(x <= 0.0, axis=1)
     k = np.clip(k, 1, x.shape[1] - 1)

@@ -27,9 +27,14 @@ from tabletennis.errors import UsageError
 from tabletennis.io.files import atomic_write_text
 from tabletennis.physics.arm import HOME_QPOS, JOINT_LIMITS, VELOCITY_LIMITS
 from tabletennis.physics.constants import BALL_RADIUS, HITTING_PLANE_X, TIMESTEP
-from tabletennis.physics.flight import FlightModel
-from tabletennis.physics.profiles import DEFAULT_PROFILE, LEGACY_PROFILE, get_profile
-from tabletennis.primitives.aiming import AIM_FLIGHT, aim_return, default_target
+from tabletennis.physics.flight import AimingModel
+from tabletennis.physics.profiles import (
+    DEFAULT_PROFILE,
+    LEGACY_AIMING,
+    LEGACY_PROFILE,
+    get_profile,
+)
+from tabletennis.primitives.aiming import aim_return, default_target
 from tabletennis.primitives.dmp import StrikingDMP
 from tabletennis.primitives.kinematics import joint_velocity, solve_ik
 from tabletennis.stimulus.launcher import PRESETS, launch
@@ -306,12 +311,12 @@ def make_primitive(
     q_seed: np.ndarray | None = None,
     restarts: int = 12,
     seed: int = 0,
-    flight: FlightModel = AIM_FLIGHT,
+    aiming: AimingModel = LEGACY_AIMING,
 ) -> Primitive | str:
-    """Build one primitive (the return flying under ``flight``), or the reason it is infeasible."""
+    """Build one primitive (the return aimed with ``aiming``), or the reason it is infeasible."""
     hp = np.asarray(hitting_point, dtype=float)
     v_in = np.asarray(ball_velocity, dtype=float)
-    aim = aim_return(hp[None], v_in[None], default_target(hp[None]), flight_time, flight=flight)
+    aim = aim_return(hp[None], v_in[None], default_target(hp[None]), flight_time, model=aiming)
     normal = aim.normal[0]
     face = normal if stroke == "forehand" else -normal
     paddle_centre = hp - CONTACT_OFFSET * normal
@@ -377,7 +382,7 @@ def generate_library(
         velocities = np.asarray(incoming(points), dtype=float)
     # continuation: each stroke's grid is solved from the outside in, every IK seeded with the
     # solution of its outer neighbour at the same height, so the configurations vary smoothly
-    flight = get_profile(physics).flight
+    aiming = get_profile(physics).aiming
     order = sorted(range(len(cands)), key=lambda k: (cands[k][0], -abs(cands[k][1][1])))
     solved: dict[tuple[str, float], np.ndarray] = {}
     results: dict[int, Primitive | str] = {}
@@ -388,7 +393,7 @@ def generate_library(
             name, stroke, hp, velocities[k], config.flight_time, restarts=config.restarts,
             q_seed=solved.get((stroke, float(hp[2]))),
             seed=int(np.random.default_rng([seed, k]).integers(2**31)),
-            flight=flight,
+            aiming=aiming,
         )  # fmt: skip
         if isinstance(result, str):
             LOG.warning("dropping primitive %s: %s", name, result)

@@ -21,8 +21,9 @@ import numpy as np
 from tabletennis.physics.arm import HOME_QPOS, JOINT_LIMITS, N_JOINTS, VELOCITY_LIMITS, arm_model
 from tabletennis.physics.balls import Stimulus
 from tabletennis.physics.constants import EPISODE_HORIZON, TIMESTEP
-from tabletennis.physics.flight import FlightModel
-from tabletennis.primitives.aiming import AIM_FLIGHT, aim_return, default_target
+from tabletennis.physics.flight import AimingModel
+from tabletennis.physics.profiles import LEGACY_AIMING
+from tabletennis.primitives.aiming import aim_return, default_target
 from tabletennis.primitives.dmp import StrikingDMP, derivative, polyval
 from tabletennis.primitives.kinematics import joint_velocity, mass_matrices, refine_ik
 from tabletennis.primitives.library import CONTACT_OFFSET, JOINT_MARGIN, PrimitiveLibrary
@@ -76,14 +77,14 @@ def generalize_strokes(
     *,
     radius: tuple[float, float] = GENERALIZATION_RADIUS,
     iterations: int = 25,
-    flight: FlightModel = AIM_FLIGHT,
+    aiming: AimingModel = LEGACY_AIMING,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Adapt primitives to predicted balls: new ``q_hit``, ``qd_hit`` and IK success (N,).
 
     The hitting point moves to the predicted ball position clipped to the box of half-widths
     ``radius`` (y, z) around the primitive's own hitting point; the mirror law is re-solved
-    there for the predicted incoming velocity (the return flying under ``flight``, the physics
-    profile's flight model); IK starts from the primitive's ``q_hit``.
+    there for the predicted incoming velocity (with ``aiming``, the physics profile's aiming
+    model); IK starts from the primitive's ``q_hit``.
     """
     indices = np.asarray(indices, dtype=int)
     hp = library.hitting_points[indices]
@@ -93,7 +94,7 @@ def generalize_strokes(
     delta[:, 2] = np.clip(delta[:, 2], -radius[1], radius[1])
     point = hp + delta
     flight_time = np.array([float(library.config.get("flight_time", 0.55))])
-    aim = aim_return(point, velocity, default_target(point), flight_time[0], flight=flight)
+    aim = aim_return(point, velocity, default_target(point), flight_time[0], model=aiming)
     backhand = np.array([library[i].stroke == "backhand" for i in indices])
     face = np.where(backhand[:, None], -aim.normal, aim.normal)
     centre = point - CONTACT_OFFSET * aim.normal
@@ -115,7 +116,7 @@ def plan_strokes(
     stimulus: Stimulus,
     *,
     generalize: bool = True,
-    flight: FlightModel = AIM_FLIGHT,
+    aiming: AimingModel = LEGACY_AIMING,
 ) -> StrokePlan:
     """Choose hitting configurations and timing for each episode (see the module docstring)."""
     indices = np.asarray(indices, dtype=int)
@@ -127,7 +128,7 @@ def plan_strokes(
     valid = np.asarray(stimulus.valid, dtype=bool).copy()
     if generalize:
         q_hit, qd_hit, ok = generalize_strokes(
-            library, indices, stimulus.position, stimulus.velocity, flight=flight
+            library, indices, stimulus.position, stimulus.velocity, aiming=aiming
         )
         valid &= ok
     else:
