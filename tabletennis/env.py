@@ -35,6 +35,7 @@ from tabletennis.physics.outcomes import (  # noqa: E402
     label_sensordata,
     unstable_episodes,
 )
+from tabletennis.physics.profiles import DEFAULT_PROFILE, get_profile  # noqa: E402
 from tabletennis.stimulus.launcher import launch_balls  # noqa: E402
 
 #: Default control period (s): 10 physics steps per action.
@@ -101,15 +102,22 @@ class TableTennisPhysics(dm_mujoco.Physics):
 class TableTennisTask(base.Task):
     """Return a launched ball: reward 1 at the return, the episode ends once it is decided."""
 
-    def __init__(self, preset: str = "default", random: int | np.random.RandomState | None = None):
+    def __init__(
+        self,
+        preset: str = "default",
+        random: int | np.random.RandomState | None = None,
+        profile: str = DEFAULT_PROFILE,
+    ):
         """Build the task.
 
         Args:
             preset: the launcher preset of the balls (``tabletennis.stimulus.launcher.PRESETS``).
             random: a seed or ``numpy.random.RandomState`` for the balls.
+            profile: the physics profile under which serves are accepted.
         """
         super().__init__(random=random)
         self._preset = preset
+        self._profile = get_profile(profile).name
         self._layout: SensorLayout | None = None
         self._label: int | None = None
         self._labelled_steps = 0
@@ -119,7 +127,7 @@ class TableTennisTask(base.Task):
     def initialize_episode(self, physics: TableTennisPhysics) -> None:
         """Reset to ``home`` and launch one ball."""
         seed = int(self.random.randint(0, 2**31 - 1))
-        self.ball = launch_balls(self._preset, 1, seed)
+        self.ball = launch_balls(self._preset, 1, seed, self._profile)
         physics.reset_to_ball(self.ball)
         self._layout = SensorLayout.from_model(physics.model.ptr)
         self._label = None
@@ -209,6 +217,7 @@ def make_environment(
     seed: int | None = 0,
     control_timestep: float = CONTROL_TIMESTEP,
     scene_name: str = "scene",
+    profile: str = DEFAULT_PROFILE,
 ) -> control.Environment:
     """Build the step-by-step environment.
 
@@ -218,12 +227,14 @@ def make_environment(
         control_timestep: seconds per action (a multiple of the 1 ms physics step).
         scene_name: ``scene`` (the arm: 7 joint targets) or ``paddle_scene`` (the free paddle:
             6 joint targets).
+        profile: the physics profile (``tabletennis.physics.profiles.PROFILES``).
 
     Returns:
         A dm_control ``control.Environment`` (dm_env API).
     """
-    physics = TableTennisPhysics.from_xml_path(str(scene.scene_path(scene_name)))
-    task = TableTennisTask(preset=preset, random=seed)
+    model = scene.load_model(scene_name, profile)
+    physics = TableTennisPhysics.from_model(dm_mujoco.wrapper.MjModel(model))
+    task = TableTennisTask(preset=preset, random=seed, profile=profile)
     return control.Environment(
         physics,
         task,

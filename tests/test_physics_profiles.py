@@ -224,3 +224,18 @@ def test_aiming_under_each_profile_lands_about_as_close():
     assert abs(sysid - ittf) < 0.05
     # without the profile's lift on the paddle's spin, sysid returns land twice as far off
     assert sysid_legacy > sysid + 0.07
+
+
+def test_policies_and_libraries_record_their_profile(tmp_path):
+    from tabletennis.policy.features import StimulusFeatures
+    from tabletennis.policy.gating import GatingPolicy
+    from tabletennis.primitives.library import default_library, default_library_path
+
+    library = default_library()
+    assert library.physics == "ittf"  # the packaged library, from before the profiles
+    assert default_library_path("ittf").name == "default_library.json"
+    dim = StimulusFeatures().dim
+    policy = GatingPolicy(np.zeros((len(library), dim)), library_fingerprint="x", physics="sysid")
+    policy.save(tmp_path / "p.json")
+    assert GatingPolicy.load(tmp_path / "p.json").physics == "sysid"
+    assert "physics" not in GatingPolicy(np.zeros((2, dim))).to_dict()  # old files unchanged
