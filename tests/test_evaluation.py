@@ -91,6 +91,8 @@ class FakeBalls:
 
 
 class FakeSource:
+    physics = "ittf"  # the profile every BallSource names
+
     def describe(self):
         return "synthetic"
 
