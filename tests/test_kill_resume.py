@@ -46,7 +46,7 @@ tabletennis.backends.LocalBackend = _Backend
 import tabletennis.commands._common
 tabletennis.commands._common.LocalBackend = _Backend
 tabletennis.training._load_library = lambda config: FakeLibrary()
-tabletennis.training.BallSource = lambda launcher="default", balls_file=None: FakeSource()
+tabletennis.training.BallSource = lambda *args, **kwargs: FakeSource()
 """
 
 #: A tiny run: 8 iterations of 300 bandit episodes, re-using the previous iteration's samples
