@@ -55,6 +55,7 @@ from tabletennis.io.schema import (
     require_mapping,
     require_number,
 )
+from tabletennis.physics.profiles import DEFAULT_PROFILE, LEGACY_PROFILE, PROFILES
 from tabletennis.policy.gating import DEFAULT_TEMPERATURE, GatingPolicy, initial_policy
 from tabletennis.policy.learners import (
     METHODS,
@@ -103,7 +104,8 @@ class TrainingConfig:
         temperature: temperature of the 'distance' prior (m²).
         launcher: launcher preset of the training balls.
         balls_file: ball-state file to train on instead of the launcher (file order).
-        library_file: primitive library file (None: the default library).
+        library_file: primitive library file (None: the default library of ``physics``).
+        physics: the physics profile of every episode (``tabletennis.physics.profiles``).
         l2: L2 strength of the weighted logistic regression.
         entropy_loss: remedy: maximum loss of mean entropy per update (nats); None for plain REPS.
         reuse: remedy: re-use the samples of this many previous iterations (importance weights).
@@ -147,6 +149,7 @@ class TrainingConfig:
     launcher: str = "default"
     balls_file: str | None = None
     library_file: str | None = None
+    physics: str = DEFAULT_PROFILE
     l2: float = field(
         default=1e-3, metadata=option("L2 of the logistic regression", check="non-negative")
     )
@@ -226,6 +229,10 @@ class TrainingConfig:
             raise UsageError(f"temperature must be positive and finite, got {self.temperature}")
         if self.l2 < 0:
             raise UsageError(f"l2 must be >= 0, got {self.l2}")
+        if self.physics not in PROFILES:
+            raise UsageError(
+                f"unknown physics profile {self.physics!r}; known: {', '.join(PROFILES)}"
+            )
         if self.method not in METHODS:
             raise UsageError(f"unknown method {self.method!r}; choose from {', '.join(METHODS)}")
         if self.method != "reps" and self.label != "plain":
@@ -314,7 +321,7 @@ class _State:
 def _load_library(config: TrainingConfig) -> PrimitiveLibrary:
     if config.library_file:
         return load_library(config.library_file)
-    return default_library()
+    return default_library(config.physics)
 
 
 def _buffer_to_json(buffer: list[dict[str, np.ndarray]]) -> list[dict[str, list]]:
@@ -428,7 +435,7 @@ def resume_config(out: str | Path, given: dict[str, Any]) -> TrainingConfig:
         UsageError: no run in ``out``, a damaged checkpoint, or an option that differs.
     """
     out = Path(out)
-    saved = _checkpoint_document(out)["config"]
+    saved = {"physics": LEGACY_PROFILE} | _checkpoint_document(out)["config"]
     known = {f.name for f in fields(TrainingConfig)} - {"out", "resume"}
     options = {k: v for k, v in saved.items() if k in known}
     fixed = {k: v for k, v in given.items() if k not in RESUMABLE_CHANGES}
@@ -445,7 +452,8 @@ def _read_checkpoint(out: Path, config: TrainingConfig) -> _State:
     path = out / "checkpoint.json"
     doc = _checkpoint_document(out)
     try:
-        diff = _differences(dict(doc["config"]), config.identity())
+        saved = {"physics": LEGACY_PROFILE} | dict(doc["config"])  # runs from before profiles
+        diff = _differences(saved, config.identity())
         if diff:
             raise UsageError(f"cannot resume {out}: the run used different {'; '.join(diff)}")
         inputs = doc.get("inputs", {})
@@ -525,7 +533,7 @@ def _update_data(
 def _record(
     config: TrainingConfig, library: PrimitiveLibrary, policy: GatingPolicy, iteration: int
 ) -> None:
-    source = BallSource(config.launcher, config.balls_file)
+    source = BallSource(config.launcher, config.balls_file, config.physics)
     rng = np.random.default_rng([config.seed, iteration, 1_000_003])
     incoming = source.draw(iteration * config.record_episodes, config.record_episodes, rng)
     path = Path(config.out) / "recordings" / f"iteration_{iteration:04d}.rrd"
@@ -538,6 +546,7 @@ def _record(
         policy=policy,
         seed=config.seed,
         generalize=config.generalize,
+        physics=config.physics,
     )
 
 
@@ -556,14 +565,17 @@ def train(
         progress: ``progress(iteration, iterations, {"success_rate": …})`` after each iteration.
         library: the primitive library (default: ``config.library_file`` or the default one).
         backend: runs the batches (default ``LocalBackend()``).
-        source: where the balls come from (default: ``config.launcher`` / ``config.balls_file``).
+        source: where the balls come from (default: ``config.launcher`` / ``config.balls_file``
+            under ``config.physics``); its physics profile must be ``config.physics``.
 
     Returns:
         The ``TrainingResult``.
     """
     library = library if library is not None else _load_library(config)
-    source = source or BallSource(config.launcher, config.balls_file)
+    source = source or BallSource(config.launcher, config.balls_file, config.physics)
     source.check()
+    if source.physics != config.physics:
+        raise UsageError(f"ball source under {source.physics!r}, config under {config.physics!r}")
     out = Path(config.out) if config.out else None
     if out is None:
         return _train(config, library, source, progress, backend, None)
@@ -661,7 +673,9 @@ def _train(
     final = state.policy.with_weights(
         learner.final_weights(state.policy.weights, state.learner_state)
     )
-    state.policy = replace(final, name=f"trained({state.initial.name}, {config.title})")
+    state.policy = replace(
+        final, name=f"trained({state.initial.name}, {config.title})", physics=config.physics
+    )
     if out is not None:
         state.policy.save(out / "policy.json")
         learning_curve(state.metrics, out / "learning_curve.png", title=config.title)

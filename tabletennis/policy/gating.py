@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -230,12 +230,15 @@ class GatingPolicy:
         features: the feature map φ.
         library_fingerprint: fingerprint of the library the primitives index into.
         name: a label (the initial policy it came from, or a file name).
+        physics: the physics profile it was trained under ("" for an untrained policy or a
+            file written before profiles existed); for the record.
     """
 
     weights: np.ndarray
     features: StimulusFeatures = field(default_factory=StimulusFeatures)
     library_fingerprint: str = ""
     name: str = ""
+    physics: str = ""
 
     def __post_init__(self) -> None:
         W = np.array(self.weights, dtype=float)
@@ -255,7 +258,7 @@ class GatingPolicy:
 
     def with_weights(self, weights: np.ndarray) -> GatingPolicy:
         """The same policy with new weights W."""
-        return GatingPolicy(weights, self.features, self.library_fingerprint, self.name)
+        return replace(self, weights=weights)
 
     def phi(self, stimulus: Stimulus) -> np.ndarray:
         """Features φ(s) of a batch of stimuli, (N, D)."""
@@ -300,6 +303,7 @@ class GatingPolicy:
             "library_fingerprint": self.library_fingerprint,
             "num_primitives": self.num_primitives,
             "name": self.name,
+            **({"physics": self.physics} if self.physics else {}),
             "features": self.features.to_dict(),
             "weights": self.weights.tolist(),
         }
@@ -327,7 +331,10 @@ class GatingPolicy:
         for key in ("library_fingerprint", "name"):
             if not isinstance(data.get(key), str):
                 raise UsageError(f"{source} is malformed: field {key!r} must be a string")
-        policy = cls(weights, features, data["library_fingerprint"], data["name"])
+        physics = data.get("physics", "")
+        if not isinstance(physics, str):
+            raise UsageError(f"{source} is malformed: field 'physics' must be a string")
+        policy = cls(weights, features, data["library_fingerprint"], data["name"], physics)
         if policy.num_primitives != data.get("num_primitives"):
             raise UsageError(f"{source} is malformed: weights do not match num_primitives")
         return policy
