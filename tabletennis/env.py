@@ -116,6 +116,10 @@ class TableTennisTask(base.Task):
         self._rewarded = False
         self.ball: BallStates | None = None
 
+    def reseed(self, seed: int) -> None:
+        """Restart the task's random state (the balls of the following episodes) from ``seed``."""
+        self._random = np.random.RandomState(seed)
+
     def initialize_episode(self, physics: TableTennisPhysics) -> None:
         """Reset to ``home`` and launch one ball."""
         seed = int(self.random.randint(0, 2**31 - 1))
