@@ -4,7 +4,8 @@
 (``tabletennis.primitives.strokes``), builds their controls chunk by chunk as the batched
 simulator asks for them (bounded memory), and labels strokes that break joint or velocity limits
 (or whose generalisation has no IK solution) ``INVALID``. ``play_episodes`` keeps only the
-outcomes; ``record_episodes`` keeps the states too and writes them to a Rerun recording.
+outcomes; ``record_episodes`` keeps the states too and writes them to a Rerun recording (and,
+with ``video=``, to an MP4); ``video_episodes`` writes only the video.
 """
 
 from __future__ import annotations
@@ -18,8 +19,9 @@ import numpy as np
 from reps.softmax import sample_categorical
 from tabletennis.errors import UsageError
 from tabletennis.io.recording import DEFAULT_STATE_STRIDE, RecordingSummary, write_recording
+from tabletennis.io.rendering import write_episode_video
 from tabletennis.physics.balls import BallStates, Stimulus
-from tabletennis.physics.outcomes import EpisodeOutcomes
+from tabletennis.physics.outcomes import EpisodeOutcomes, Outcome
 from tabletennis.physics.simulator import BatchSimulator, SimulationResult
 from tabletennis.policy.gating import GatingPolicy
 from tabletennis.primitives.library import PrimitiveLibrary
@@ -99,6 +101,81 @@ def play_episodes(
     ).outcomes
 
 
+def episode_captions(
+    library: PrimitiveLibrary, indices: np.ndarray, outcomes: EpisodeOutcomes
+) -> list[list[str]]:
+    """The lines a video writes on each episode's frames: its number, outcome and primitive."""
+    n = len(outcomes)
+    captions = []
+    for k in range(n):
+        label = Outcome(int(outcomes.label[k])).name
+        landing = outcomes.landing_point[k]
+        where = (
+            f", lands at ({landing[0]:.2f}, {landing[1]:.2f})" if np.isfinite(landing).all() else ""
+        )
+        i = int(indices[k])
+        captions.append(
+            [f"episode {k + 1}/{n}: {label}{where}", f"primitive {i}: {library[i].name}"]
+        )
+    return captions
+
+
+def _write_video(
+    path: str | Path,
+    library: PrimitiveLibrary,
+    indices: np.ndarray,
+    result: SimulationResult,
+    model: Any,
+    size: tuple[int, int],
+) -> int:
+    returned = (result.outcomes.label == Outcome.RETURNED).tolist()
+    captions = episode_captions(library, indices, result.outcomes)
+    width, height = size
+    return write_episode_video(
+        path, model, result.states, result.times, captions, returned, width=width, height=height
+    )
+
+
+def video_episodes(
+    path: str | Path,
+    library: PrimitiveLibrary,
+    balls: BallStates,
+    indices: np.ndarray,
+    *,
+    stimulus: Stimulus | None = None,
+    generalize: bool = True,
+    simulator: BatchSimulator | None = None,
+    size: tuple[int, int] = (640, 360),
+) -> tuple[EpisodeOutcomes, int]:
+    """Simulate primitive ``indices[n]`` against ball ``n`` and write the episodes as an MP4.
+
+    The video is real-time (``tabletennis.io.rendering.VIDEO_FPS``), one episode after the
+    other, each with its outcome and primitive written on its frames.
+
+    Returns:
+        The outcomes and the number of frames written.
+    """
+    own = simulator is None
+    sim = BatchSimulator() if own else simulator
+    try:
+        indices = np.asarray(indices, dtype=np.int64).reshape(-1)
+        result = simulate_episodes(
+            library,
+            balls,
+            indices,
+            stimulus=stimulus,
+            generalize=generalize,
+            simulator=sim,
+            keep_states=True,
+            state_stride=DEFAULT_STATE_STRIDE,
+        )
+        frames = _write_video(path, library, indices, result, sim.model, size)
+    finally:
+        if own:
+            sim.close()
+    return result.outcomes, frames
+
+
 def record_episodes(
     path: str | Path,
     library: PrimitiveLibrary,
@@ -112,6 +189,8 @@ def record_episodes(
     stimulus: Stimulus | None = None,
     state_stride: int = DEFAULT_STATE_STRIDE,
     metadata: Mapping[str, Any] | None = None,
+    video: str | Path | None = None,
+    video_size: tuple[int, int] = (640, 360),
 ) -> RecordingSummary:
     """Simulate the balls with the chosen primitives, keeping the states, and write one ``.rrd``.
 
@@ -129,6 +208,8 @@ def record_episodes(
         stimulus: The balls' predicted hitting-plane crossing, if already known.
         state_stride: Keep every ``state_stride``-th physics step.
         metadata: Extra facts to store (e.g. the training iteration).
+        video: Also write the episodes as a real-time MP4 there (``video_episodes``).
+        video_size: (width, height) of the video's frames.
 
     Returns:
         The summary of what was written.
@@ -165,6 +246,8 @@ def record_episodes(
         keep_states=True,
         state_stride=state_stride,
     )
+    if video is not None:
+        _write_video(video, library, chosen, result, simulator.model, video_size)
     return write_recording(
         path,
         simulator.model,

@@ -200,6 +200,25 @@ def check_output_file(path: Path, option: str = "--out") -> None:
             return
 
 
+def check_video_output(path: Path, option: str = "--video") -> None:
+    """Raise UsageError, before any work, unless ``path`` is a writable ``.mp4`` file.
+
+    Also unless the video encoder (the ``[video]`` extra: imageio with imageio-ffmpeg) is
+    installed.
+    """
+    if path.suffix.lower() != ".mp4":
+        raise UsageError(f"{option} must be an .mp4 file, got {path}")
+    check_output_file(path, option)
+    try:
+        import imageio  # noqa: F401
+        import imageio_ffmpeg  # noqa: F401
+    except ModuleNotFoundError as exc:
+        raise UsageError(
+            f"{option} needs the video extra ({exc.name} is missing): "
+            "pip install 'reps-tabletennis[video]'"
+        ) from None
+
+
 def print_json(obj: Any) -> None:
     """Print one JSON object on stdout (and nothing else)."""
     json.dump(obj, sys.stdout, sort_keys=False)

@@ -22,6 +22,7 @@ from tabletennis.commands._common import (
     add_policy_arguments,
     add_threads_argument,
     check_output_file,
+    check_video_output,
     positive_int,
     print_json,
     progress_bar,
@@ -62,6 +63,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, metavar="FILE.rrd", help="output file")
     parser.add_argument(
         "--png", type=Path, metavar="FILE.png", help="also draw the episodes from above and side"
+    )
+    parser.add_argument(
+        "--video",
+        type=Path,
+        metavar="FILE.mp4",
+        help="also write the episodes as a real-time MP4 (headless; needs the [video] extra)",
     )
     parser.add_argument(
         "--stride",
@@ -124,6 +131,8 @@ def run(args: argparse.Namespace) -> int:
     check_output_file(args.out)
     if args.png is not None:
         check_output_file(args.png, "--png")
+    if args.video is not None:
+        check_video_output(args.video)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     source = BallSource(
         launcher=args.launcher, balls_file=str(args.balls) if args.balls is not None else None
@@ -154,6 +163,7 @@ def run(args: argparse.Namespace) -> int:
         generalize=not args.no_generalize,
         simulator=backend.simulator(),
         state_stride=stride,
+        video=args.video,
     )
     if evaluation is not None:
         evaluation["labels_match"] = bool(np.array_equal(summary.label_codes, labels))
@@ -175,6 +185,7 @@ def run(args: argparse.Namespace) -> int:
                 "out": str(args.out),
                 "bytes": args.out.stat().st_size,
                 "png": str(args.png) if args.png is not None else None,
+                "video": str(args.video) if args.video is not None else None,
                 "seconds": seconds,
             }
         )
@@ -186,4 +197,6 @@ def run(args: argparse.Namespace) -> int:
     print(f"wrote {args.out} ({args.out.stat().st_size / 1024:.0f} KiB) in {seconds:.1f} s")
     if args.png is not None:
         print(f"wrote {args.png}")
+    if args.video is not None:
+        print(f"wrote {args.video}")
     return 0

@@ -201,7 +201,7 @@ def frame_indices(times: np.ndarray, fps: float, hold: float = VIDEO_HOLD) -> np
     """
     times = np.asarray(times, dtype=float)
     wanted = np.arange(0.0, times[-1] + 0.5 / fps, 1.0 / fps)
-    idx = np.clip(np.searchsorted(times, wanted - 0.5 * TIMESTEP), 0, len(times) - 1)
+    idx = np.abs(times[None, :] - wanted[:, None]).argmin(axis=1)
     return np.concatenate([idx, np.full(round(hold * fps), len(times) - 1, dtype=idx.dtype)])
 
 

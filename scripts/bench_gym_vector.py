@@ -1,0 +1,102 @@
+"""Balls per second: the vectorised Gymnasium selection environment beside ``evaluate``.
+
+Both play the same episodes (the distance prior, sampled; seed ``--seed``; batches of
+``--num-envs``), alternately, ``--repeats`` times, each with its own warm simulator of
+``--threads`` threads; the medians are printed with their ratio (and whether their outcome
+counts agree). The vector environment's time includes its ``reset`` and the extra batch its
+same-step autoreset draws after the last step.
+
+    PYTHONPATH=. python scripts/bench_gym_vector.py --episodes 1000 --repeats 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+import numpy as np
+
+from reps.softmax import sample_categorical, softmax_probabilities
+from tabletennis.backends import LocalBackend
+from tabletennis.evaluation import evaluate
+from tabletennis.gym import PrimitiveSelectionVectorEnv
+from tabletennis.physics.outcomes import Outcome
+from tabletennis.policy.gating import initial_policy
+from tabletennis.primitives.library import default_library
+from tabletennis.stimulus.source import BallSource
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=1000)
+    parser.add_argument("--num-envs", type=int, default=250)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=None)
+    args = parser.parse_args()
+    if args.episodes % args.num_envs:
+        parser.error("--episodes must be a multiple of --num-envs")
+    library = default_library()
+    policy = initial_policy("distance", library)
+    backend = LocalBackend(args.threads)
+    env = PrimitiveSelectionVectorEnv(num_envs=args.num_envs, threads=args.threads)
+    # warm both simulators (thread pools, buffers) on one batch
+    evaluate(
+        policy,
+        episodes=args.num_envs,
+        library=library,
+        seed=99,
+        batch_size=args.num_envs,
+        backend=backend,
+    )
+    obs, _ = env.reset(seed=99)
+    env.step(sample_categorical(softmax_probabilities(policy.weights, obs), env.sampling_rng))
+
+    rates: dict[str, list[float]] = {"evaluate": [], "vector_env": []}
+    same = True
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        result = evaluate(
+            policy,
+            episodes=args.episodes,
+            library=library,
+            source=BallSource(),
+            seed=args.seed,
+            batch_size=args.num_envs,
+            backend=backend,
+        )
+        rates["evaluate"].append(args.episodes / (time.perf_counter() - t0))
+
+        t0 = time.perf_counter()
+        obs, _ = env.reset(seed=args.seed)
+        labels = []
+        for _ in range(args.episodes // args.num_envs):
+            probs = softmax_probabilities(policy.weights, obs)
+            obs, _, _, _, info = env.step(sample_categorical(probs, env.sampling_rng))
+            labels.append(info["final_info"]["label"])
+        rates["vector_env"].append(args.episodes / (time.perf_counter() - t0))
+        counts = np.bincount(np.concatenate(labels), minlength=len(Outcome))
+        same &= [int(c) for c in counts] == list(result.outcomes.values())
+    env.close()
+    backend.close()
+    median = {k: statistics.median(v) for k, v in rates.items()}
+    print(
+        json.dumps(
+            {
+                "episodes": args.episodes,
+                "num_envs": args.num_envs,
+                "repeats": args.repeats,
+                "balls_per_second": rates,
+                "median": median,
+                "ratio_vector_over_evaluate": median["vector_env"] / median["evaluate"],
+                "same_outcomes": same,
+            },
+            indent=2,
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()
