@@ -3,6 +3,8 @@
 With a display (``DISPLAY``/``WAYLAND_DISPLAY``) the file opens in the Rerun viewer; without one,
 or with ``--summary``/``--json``, the episodes, outcomes, hit times and landing points are read
 back from the file itself and printed. ``--png`` draws the top and side views of the episodes.
+``--web`` serves the file to a browser with ``rerun --serve-web`` (bound to 127.0.0.1, ports
+``--web-port`` and ``--grpc-port``), prints the address to open and serves until Ctrl-C.
 """
 
 from __future__ import annotations
@@ -11,7 +13,8 @@ import argparse
 import math
 from pathlib import Path
 
-from tabletennis.commands._common import print_json
+from tabletennis.commands._common import positive_int, print_json
+from tabletennis.errors import UsageError
 from tabletennis.io import recording
 from tabletennis.io.episode_plot import save_episode_figure
 
@@ -26,6 +29,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--summary",
         action="store_true",
         help="print what the file holds instead of opening the viewer",
+    )
+    parser.add_argument(
+        "--web",
+        action="store_true",
+        help="serve the recording to a browser (rerun --serve-web on 127.0.0.1) until Ctrl-C",
+    )
+    parser.add_argument(
+        "--web-port",
+        type=positive_int,
+        default=recording.WEB_VIEWER_PORT,
+        help="HTTP port of the web viewer (default %(default)s)",
+    )
+    parser.add_argument(
+        "--grpc-port",
+        type=positive_int,
+        default=recording.GRPC_PORT,
+        help="port of the gRPC server that holds the recording (default %(default)s)",
     )
     parser.add_argument(
         "--png",
@@ -63,8 +83,29 @@ def format_summary(summary) -> str:
     return "\n".join(lines)
 
 
+def serve(args: argparse.Namespace) -> int:
+    """Serve the recording to a browser until the server ends or Ctrl-C; exit code 0."""
+    server = recording.serve_web(args.file, args.web_port, args.grpc_port)
+    print(f"serving {args.file}; open {recording.web_viewer_url(args.web_port, args.grpc_port)}")
+    print(
+        "(add &renderer=webgl to the address in a browser without WebGPU; Ctrl-C stops)",
+        flush=True,
+    )
+    try:
+        code = server.wait()
+    except KeyboardInterrupt:
+        server.terminate()
+        server.wait()
+        return 0
+    if code != 0:
+        raise UsageError(f"rerun --serve-web exited with status {code} (its messages above)")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     """Open or summarise the recording; exit code 0, or 2 (via the CLI) for a bad file."""
+    if args.web:
+        return serve(args)
     if args.png is not None:
         paths = recording.read_episode_paths(args.file)
         summary = paths.summary

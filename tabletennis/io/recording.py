@@ -942,6 +942,63 @@ def viewer_command(path: str | Path) -> list[str]:
     return [sys.executable, "-m", "rerun_cli", str(path)]
 
 
+#: Ports of ``rerun --serve-web``: the web viewer (HTTP) and the gRPC proxy that holds the data.
+WEB_VIEWER_PORT = 9090
+GRPC_PORT = 9876
+#: Both servers listen here only: the recording is not shown to the network.
+WEB_BIND = "127.0.0.1"
+
+
+def web_viewer_command(
+    path: str | Path, web_port: int = WEB_VIEWER_PORT, grpc_port: int = GRPC_PORT
+) -> list[str]:
+    """``rerun --serve-web`` for ``path``, both servers bound to 127.0.0.1."""
+    import sys
+
+    return [
+        sys.executable, "-m", "rerun_cli", "--serve-web", "--bind", WEB_BIND,
+        "--web-viewer-port", str(web_port), "--port", str(grpc_port), str(path),
+    ]  # fmt: skip
+
+
+def web_viewer_url(
+    web_port: int = WEB_VIEWER_PORT, grpc_port: int = GRPC_PORT, renderer: str | None = None
+) -> str:
+    """The address that opens the served recording in a browser.
+
+    Args:
+        web_port: port of the web viewer.
+        grpc_port: port of the gRPC proxy holding the recording.
+        renderer: ``"webgl"`` for browsers without WebGPU (e.g. software GL), or None.
+    """
+    from urllib.parse import quote
+
+    data = quote(f"rerun+http://{WEB_BIND}:{grpc_port}/proxy", safe="")
+    url = f"http://{WEB_BIND}:{web_port}/?url={data}"
+    return url + (f"&renderer={renderer}" if renderer else "")
+
+
+def serve_web(
+    path: str | Path, web_port: int = WEB_VIEWER_PORT, grpc_port: int = GRPC_PORT, log: Any = None
+):
+    """Start ``rerun --serve-web`` for a recording; returns the ``subprocess.Popen``.
+
+    The caller stops it (``terminate``) when done. ``log`` receives the server's output (a file
+    object; None: this process's stderr).
+
+    Raises:
+        ValueError: The file is not a readable table-tennis recording.
+    """
+    import subprocess
+
+    summarize_recording(path)
+    return subprocess.Popen(  # noqa: S603
+        web_viewer_command(path, web_port, grpc_port),
+        stdout=subprocess.DEVNULL,
+        stderr=log,
+    )
+
+
 def open_in_viewer(path: str | Path) -> None:
     """Open a recording in the Rerun viewer, detached (returns at once).
 
