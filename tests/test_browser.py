@@ -145,3 +145,25 @@ def test_recording_shows_in_the_web_viewer(tmp_path):
         f"view {bars:.1%} bars (screenshot {tmp_path / 'viewer.png'})"
     )
     print(f"recording shown after {waited:.0f} s")
+
+
+def test_web_viewer_address_and_command_stay_on_localhost():
+    from tabletennis.io import recording
+
+    assert recording.web_viewer_url(9090, 9876, renderer="webgl") == (
+        "http://127.0.0.1:9090/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9876%2Fproxy&renderer=webgl"
+    )
+    command = recording.web_viewer_command("x.rrd", 9091, 9877)
+    assert command[command.index("--bind") + 1] == "127.0.0.1"
+    assert command[command.index("--web-viewer-port") + 1] == "9091"
+    assert command[command.index("--port") + 1] == "9877"
+    assert "--serve-web" in command and command[-1] == "x.rrd"
+
+
+def test_replay_web_refuses_a_file_that_is_not_a_recording(tmp_path, capsys):
+    from tabletennis.cli import main
+
+    bad = tmp_path / "bad.rrd"
+    bad.write_bytes(b"not a recording")
+    assert main(["replay", str(bad), "--web"]) == 2
+    assert capsys.readouterr().err.strip()
