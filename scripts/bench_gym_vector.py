@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import sys
 import time
 
 import numpy as np
@@ -79,6 +80,12 @@ def main() -> None:
         rates["vector_env"].append(args.episodes / (time.perf_counter() - t0))
         counts = np.bincount(np.concatenate(labels), minlength=len(Outcome))
         same &= [int(c) for c in counts] == list(result.outcomes.values())
+        print(
+            f"evaluate {rates['evaluate'][-1]:.1f}, "
+            f"vector env {rates['vector_env'][-1]:.1f} balls/s",
+            file=sys.stderr,
+            flush=True,
+        )
     env.close()
     backend.close()
     median = {k: statistics.median(v) for k, v in rates.items()}
