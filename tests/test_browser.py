@@ -133,8 +133,7 @@ def test_recording_shows_in_the_web_viewer(tmp_path):
             finally:
                 browser.close()
     finally:
-        server.terminate()
-        server.wait(timeout=30)
+        recording.stop_server(server)
     assert shot is not None
     (tmp_path / "viewer.png").write_bytes(shot)
     if os.environ.get("TABLETENNIS_SCREENSHOT"):

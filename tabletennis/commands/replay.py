@@ -94,8 +94,7 @@ def serve(args: argparse.Namespace) -> int:
     try:
         code = server.wait()
     except KeyboardInterrupt:
-        server.terminate()
-        server.wait()
+        recording.stop_server(server)
         return 0
     if code != 0:
         raise UsageError(f"rerun --serve-web exited with status {code} (its messages above)")

@@ -983,7 +983,8 @@ def serve_web(
 ):
     """Start ``rerun --serve-web`` for a recording; returns the ``subprocess.Popen``.
 
-    The caller stops it (``terminate``) when done. ``log`` receives the server's output (a file
+    The server runs in a session of its own (``python -m rerun_cli`` starts the ``rerun`` binary
+    as a child); stop both with ``stop_server``. ``log`` receives the server's output (a file
     object; None: this process's stderr).
 
     Raises:
@@ -996,7 +997,25 @@ def serve_web(
         web_viewer_command(path, web_port, grpc_port),
         stdout=subprocess.DEVNULL,
         stderr=log,
+        start_new_session=True,
     )
+
+
+def stop_server(server, timeout: float = 30.0) -> None:
+    """Stop a ``serve_web`` server and the ``rerun`` process it started (its process group)."""
+    import os
+    import signal
+    import subprocess
+
+    try:
+        os.killpg(server.pid, signal.SIGTERM)
+    except ProcessLookupError:
+        pass
+    try:
+        server.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(server.pid, signal.SIGKILL)
+        server.wait()
 
 
 def open_in_viewer(path: str | Path) -> None:
