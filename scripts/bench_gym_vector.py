@@ -4,7 +4,9 @@ Both play the same episodes (the distance prior, sampled; seed ``--seed``; batch
 ``--num-envs``), alternately, ``--repeats`` times, each with its own warm simulator of
 ``--threads`` threads; the medians are printed with their ratio (and whether their outcome
 counts agree). The vector environment's time includes its ``reset`` and the extra batch its
-same-step autoreset draws after the last step.
+same-step autoreset draws after the last step. Rates are also given per CPU second of the
+process (all its threads): on a shared, oversubscribed machine wall time mostly measures the
+neighbours.
 
     PYTHONPATH=. python scripts/bench_gym_vector.py --episodes 1000 --repeats 3
 """
@@ -56,9 +58,10 @@ def main() -> None:
     env.step(sample_categorical(softmax_probabilities(policy.weights, obs), env.sampling_rng))
 
     rates: dict[str, list[float]] = {"evaluate": [], "vector_env": []}
+    cpu_rates: dict[str, list[float]] = {"evaluate": [], "vector_env": []}
     same = True
     for _ in range(args.repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         result = evaluate(
             policy,
             episodes=args.episodes,
@@ -69,8 +72,9 @@ def main() -> None:
             backend=backend,
         )
         rates["evaluate"].append(args.episodes / (time.perf_counter() - t0))
+        cpu_rates["evaluate"].append(args.episodes / (time.process_time() - c0))
 
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         obs, _ = env.reset(seed=args.seed)
         labels = []
         for _ in range(args.episodes // args.num_envs):
@@ -78,17 +82,20 @@ def main() -> None:
             obs, _, _, _, info = env.step(sample_categorical(probs, env.sampling_rng))
             labels.append(info["final_info"]["label"])
         rates["vector_env"].append(args.episodes / (time.perf_counter() - t0))
+        cpu_rates["vector_env"].append(args.episodes / (time.process_time() - c0))
         counts = np.bincount(np.concatenate(labels), minlength=len(Outcome))
         same &= [int(c) for c in counts] == list(result.outcomes.values())
         print(
             f"evaluate {rates['evaluate'][-1]:.1f}, "
-            f"vector env {rates['vector_env'][-1]:.1f} balls/s",
+            f"vector env {rates['vector_env'][-1]:.1f} balls/s (per CPU second: "
+            f"{cpu_rates['evaluate'][-1]:.1f}, {cpu_rates['vector_env'][-1]:.1f})",
             file=sys.stderr,
             flush=True,
         )
     env.close()
     backend.close()
     median = {k: statistics.median(v) for k, v in rates.items()}
+    cpu_median = {k: statistics.median(v) for k, v in cpu_rates.items()}
     print(
         json.dumps(
             {
@@ -98,6 +105,8 @@ def main() -> None:
                 "balls_per_second": rates,
                 "median": median,
                 "ratio_vector_over_evaluate": median["vector_env"] / median["evaluate"],
+                "balls_per_cpu_second": cpu_rates,
+                "cpu_ratio_vector_over_evaluate": cpu_median["vector_env"] / cpu_median["evaluate"],
                 "same_outcomes": same,
             },
             indent=2,

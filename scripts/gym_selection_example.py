@@ -58,7 +58,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--iterations", type=int, default=4)
     parser.add_argument("--balls-per-iteration", type=int, default=100)
-    parser.add_argument("--init", default="distance", help="initial gating: uniform or distance")
+    parser.add_argument("--init", default="uniform", help="initial gating: uniform or distance")
     parser.add_argument("--lr", type=float, default=20.0, help="REINFORCE step size")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--eval-episodes", type=int, default=500)
