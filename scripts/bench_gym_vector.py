@@ -1,12 +1,12 @@
 """Balls per second: the vectorised Gymnasium selection environment beside ``evaluate``.
 
 Both play the same episodes (the distance prior, sampled; seed ``--seed``; batches of
-``--num-envs``), alternately, ``--repeats`` times, each with its own warm simulator of
-``--threads`` threads; the medians are printed with their ratio (and whether their outcome
-counts agree). The vector environment's time includes its ``reset`` and the extra batch its
-same-step autoreset draws after the last step. Rates are also given per CPU second of the
-process (all its threads): on a shared, oversubscribed machine wall time mostly measures the
-neighbours.
+``--num-envs``), alternately (which goes first alternates too), ``--repeats`` times, each
+with its own warm simulator of ``--threads`` threads; the medians are printed with their
+ratio (and whether their outcome counts agree). The vector environment's time includes its
+``reset`` and the extra batch its same-step autoreset draws after the last step. Rates are
+also given per CPU second of the process (all its threads): on a shared, oversubscribed
+machine wall time mostly measures the neighbours.
 
     PYTHONPATH=. python scripts/bench_gym_vector.py --episodes 1000 --repeats 3
 """
@@ -60,9 +60,9 @@ def main() -> None:
     rates: dict[str, list[float]] = {"evaluate": [], "vector_env": []}
     cpu_rates: dict[str, list[float]] = {"evaluate": [], "vector_env": []}
     same = True
-    for _ in range(args.repeats):
-        t0, c0 = time.perf_counter(), time.process_time()
-        result = evaluate(
+
+    def run_evaluate():
+        return evaluate(
             policy,
             episodes=args.episodes,
             library=library,
@@ -71,19 +71,26 @@ def main() -> None:
             batch_size=args.num_envs,
             backend=backend,
         )
-        rates["evaluate"].append(args.episodes / (time.perf_counter() - t0))
-        cpu_rates["evaluate"].append(args.episodes / (time.process_time() - c0))
 
-        t0, c0 = time.perf_counter(), time.process_time()
+    def run_vector_env():
         obs, _ = env.reset(seed=args.seed)
         labels = []
         for _ in range(args.episodes // args.num_envs):
             probs = softmax_probabilities(policy.weights, obs)
             obs, _, _, _, info = env.step(sample_categorical(probs, env.sampling_rng))
             labels.append(info["final_info"]["label"])
-        rates["vector_env"].append(args.episodes / (time.perf_counter() - t0))
-        cpu_rates["vector_env"].append(args.episodes / (time.process_time() - c0))
-        counts = np.bincount(np.concatenate(labels), minlength=len(Outcome))
+        return np.concatenate(labels)
+
+    for r in range(args.repeats):
+        order = ["evaluate", "vector_env"] if r % 2 == 0 else ["vector_env", "evaluate"]
+        out = {}
+        for name in order:  # alternate which goes first: the machine's load drifts
+            t0, c0 = time.perf_counter(), time.process_time()
+            out[name] = run_evaluate() if name == "evaluate" else run_vector_env()
+            rates[name].append(args.episodes / (time.perf_counter() - t0))
+            cpu_rates[name].append(args.episodes / (time.process_time() - c0))
+        result, labels = out["evaluate"], out["vector_env"]
+        counts = np.bincount(labels, minlength=len(Outcome))
         same &= [int(c) for c in counts] == list(result.outcomes.values())
         print(
             f"evaluate {rates['evaluate'][-1]:.1f}, "
