@@ -23,6 +23,7 @@ from tabletennis.commands._common import (
     ball_source_from_args,
     check_memory,
     check_output_file,
+    check_video_output,
     library_from_args,
     output_path,
     positive_int,
@@ -69,6 +70,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=output_path,
         metavar="FILE.png",
         help="also draw the episodes from above and side",
+    )
+    parser.add_argument(
+        "--video",
+        type=output_path,
+        metavar="FILE.mp4",
+        help="also write the episodes as a real-time MP4 (headless; needs the [video] extra)",
     )
     parser.add_argument(
         "--stride",
@@ -158,6 +165,8 @@ def run(args: argparse.Namespace) -> int:
     if args.with_success and not args.first_failures:
         raise UsageError("--with-success needs --first-failures (it picks what they record)")
     _check_size(args, args.stride or recording.DEFAULT_STATE_STRIDE)
+    if args.video is not None:
+        check_video_output(args.video)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     source = ball_source_from_args(args)
     source.check()
@@ -186,6 +195,7 @@ def run(args: argparse.Namespace) -> int:
         generalize=not args.no_generalize,
         simulator=backend.simulator(source.physics),
         state_stride=stride,
+        video=args.video,
     )
     if evaluation is not None:
         evaluation["labels_match"] = bool(np.array_equal(summary.label_codes, labels))
@@ -207,6 +217,7 @@ def run(args: argparse.Namespace) -> int:
                 "out": str(args.out),
                 "bytes": args.out.stat().st_size,
                 "png": str(args.png) if args.png is not None else None,
+                "video": str(args.video) if args.video is not None else None,
                 "seconds": seconds,
             }
         )
@@ -218,4 +229,6 @@ def run(args: argparse.Namespace) -> int:
     print(f"wrote {args.out} ({args.out.stat().st_size / 1024:.0f} KiB) in {seconds:.1f} s")
     if args.png is not None:
         print(f"wrote {args.png}")
+    if args.video is not None:
+        print(f"wrote {args.video}")
     return 0
