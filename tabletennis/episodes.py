@@ -18,15 +18,43 @@ import numpy as np
 from reps.softmax import sample_categorical
 from tabletennis.errors import UsageError
 from tabletennis.io.recording import DEFAULT_STATE_STRIDE, RecordingSummary, write_recording
+from tabletennis.physics.arm import obstacle_boxes
 from tabletennis.physics.balls import BallStates, Stimulus
+from tabletennis.physics.constants import TIMESTEP
 from tabletennis.physics.outcomes import EpisodeOutcomes
-from tabletennis.physics.simulator import BatchSimulator, SimulationResult
+from tabletennis.physics.simulator import BatchSimulator, SimulationResult, StrokeWindow
 from tabletennis.policy.gating import GatingPolicy
 from tabletennis.primitives.library import PrimitiveLibrary
-from tabletennis.primitives.strokes import controls_from_plan, plan_strokes
+from tabletennis.primitives.strokes import (
+    StrokePlan,
+    clear_from_step,
+    controls_from_plan,
+    plan_strokes,
+)
 from tabletennis.stimulus.prediction import predict_hitting_plane
 
 ProgressFn = Callable[[int, int, dict], None]
+
+#: Clearance (m) the planned follow-through must keep from the table, the net and the floor for
+#: the arm to go unsimulated: 6x the servos' largest tracking error measured (3 mm) plus the
+#: motion between two path samples (< 4 mm at the 3.3 m/s measured).
+ARM_MARGIN = 0.02
+
+
+def stroke_window(
+    plan: StrokePlan, stimulus: Stimulus, simulator: BatchSimulator, invalid: np.ndarray
+) -> StrokeWindow:
+    """Where each episode needs the full scene (``BatchSimulator.run_decisive``).
+
+    The arm holds home until the stroke's start (from launch when the stimulus is not valid:
+    the ball may meet the paddle at home any time); its follow-through is checked along the
+    planned path (``clear_from_step``); episodes flagged invalid need no simulation.
+    """
+    valid = np.asarray(stimulus.valid, dtype=bool)
+    start_time = np.where(valid, np.nan_to_num(plan.start_time), 0.0)
+    start = np.floor(start_time / TIMESTEP + 1e-9).astype(np.int64)
+    boxes = obstacle_boxes(simulator.model)
+    return StrokeWindow(start, clear_from_step(plan, boxes, ARM_MARGIN), np.asarray(invalid))
 
 
 def simulate_episodes(
@@ -39,9 +67,16 @@ def simulate_episodes(
     simulator: BatchSimulator | None = None,
     keep_states: bool = False,
     state_stride: int = 1,
+    full_horizon: bool = False,
     progress: ProgressFn | None = None,
 ) -> SimulationResult:
     """Simulate primitive ``indices[n]`` against ball ``n``.
+
+    By default only the steps that decide the outcome are simulated
+    (``BatchSimulator.run_decisive``: the full scene from the stroke's start, the ball alone
+    once it is out of the arm's reach after the hit, nothing once the label is final);
+    ``full_horizon`` (and ``keep_states``, for recordings) simulates every episode's whole
+    horizon in the full scene (``BatchSimulator.run``), the reference.
 
     Args:
         library: The primitive library.
@@ -52,6 +87,7 @@ def simulate_episodes(
         simulator: The batched simulator (a new one, closed afterwards, when not given).
         keep_states: Also return the physics states (for recordings; memory N × T × nstate).
         state_stride: Keep every ``state_stride``-th physics step with ``keep_states``.
+        full_horizon: Simulate the whole horizon of every episode in the full scene.
         progress: Optional callback ``progress(done, total, info)``.
 
     Returns:
@@ -63,13 +99,25 @@ def simulate_episodes(
     invalid = np.asarray(stimulus.valid, dtype=bool) & ~plan.feasible
     own = simulator is None
     sim = BatchSimulator() if own else simulator
+
+    def controls(start: int, stop: int) -> np.ndarray:
+        return controls_from_plan(plan.subset(slice(start, stop)))
+
     try:
-        return sim.run(
+        if full_horizon or keep_states:
+            return sim.run(
+                balls,
+                controls,
+                keep_states=keep_states,
+                state_stride=state_stride,
+                invalid=invalid,
+                progress=progress,
+            )
+        return sim.run_decisive(
             balls,
-            lambda start, stop: controls_from_plan(plan.subset(slice(start, stop))),
-            keep_states=keep_states,
-            state_stride=state_stride,
-            invalid=invalid,
+            controls,
+            stroke_window(plan, stimulus, sim, invalid),
+            flight=stimulus.flight,
             progress=progress,
         )
     finally:
@@ -85,6 +133,7 @@ def play_episodes(
     stimulus: Stimulus | None = None,
     generalize: bool = True,
     simulator: BatchSimulator | None = None,
+    full_horizon: bool = False,
     progress: ProgressFn | None = None,
 ) -> EpisodeOutcomes:
     """The outcomes of ``simulate_episodes`` (same arguments, no states kept)."""
@@ -95,6 +144,7 @@ def play_episodes(
         stimulus=stimulus,
         generalize=generalize,
         simulator=simulator,
+        full_horizon=full_horizon,
         progress=progress,
     ).outcomes
 

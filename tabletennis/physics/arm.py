@@ -8,6 +8,7 @@ with the compiled model.
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -73,3 +74,175 @@ def joint_dof_indices(model: mujoco.MjModel) -> np.ndarray:
 def actuator_indices(model: mujoco.MjModel) -> np.ndarray:
     """Indices of ``actuator1`` … ``actuator7`` in any model that contains the arm."""
     return np.array([model.actuator(name).id for name in ACTUATOR_NAMES])
+
+
+@functools.cache
+def _collision_chain() -> tuple:
+    """The arm's serial chain and collision geoms, read from ``arm.xml``.
+
+    Returns ``(base, links, geoms)``: the base position; per body of the chain its offset in
+    the parent frame and the index (0, 1, 2) of its joint's axis (every body of the arm has its
+    parent's orientation at q = 0 and a hinge at its origin about x, y or z, which this
+    checks); per collision geom its body's index in the chain, centre offset, local axis,
+    half-length (0: not a capsule) and radius (a capsule's, or the bounding sphere's).
+    """
+    model = arm_model()
+    chain = [model.body(name).id for name in LINK_NAMES]
+    paddle = model.body(PADDLE_BODY).id
+    base = model.body_pos[model.body_parentid[chain[0]]].copy()
+    links = []
+    for body in chain + [paddle]:
+        if not np.allclose(model.body_quat[body], (1, 0, 0, 0)):
+            raise ValueError("arm bodies must keep their parent's orientation at q = 0")
+        axis = None
+        if model.body_jntnum[body]:
+            jnt = model.body_jntadr[body]
+            if np.any(model.jnt_pos[jnt] != 0):
+                raise ValueError("arm joints must sit at their body's origin")
+            axes = np.flatnonzero(model.jnt_axis[jnt])
+            if len(axes) != 1 or model.jnt_axis[jnt][axes[0]] != 1.0:
+                raise ValueError("arm joints must turn about x, y or z")
+            axis = int(axes[0])
+        links.append((model.body_pos[body].copy(), axis))
+    order = chain + [paddle]
+    geoms = []
+    for g in range(model.ngeom):
+        if model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0:
+            continue
+        k = order.index(int(model.geom_bodyid[g]))
+        mat = np.empty(9)
+        mujoco.mju_quat2Mat(mat, model.geom_quat[g])
+        local_z = mat.reshape(3, 3)[:, 2]
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            geoms.append((k, model.geom_pos[g].copy(), local_z, model.geom_size[g][1],
+                          model.geom_size[g][0]))  # fmt: skip
+        else:
+            geoms.append((k, model.geom_pos[g].copy(), local_z, 0.0, model.geom_rbound[g]))
+    return base, links, geoms
+
+
+def arm_reach() -> float:
+    """An upper bound (m) on the distance from the arm's base to any point of its collision geoms.
+
+    The triangle inequality along the serial chain: the sum of the body offsets down to each
+    geom's body, its centre offset and its bounding radius; no configuration gets further.
+    """
+    _, links, geoms = _collision_chain()
+    offsets = np.cumsum([np.linalg.norm(pos) for pos, _ in links])
+    return float(max(offsets[k] + np.linalg.norm(pos) + half + radius
+                     for k, pos, _, half, radius in geoms))  # fmt: skip
+
+
+def arm_base_position() -> np.ndarray:
+    """The world position (3,) of the arm's base (the origin of ``link1``)."""
+    return _collision_chain()[0].copy()
+
+
+def _sphere_columns(
+    q: np.ndarray, per_capsule: int, skip: Callable[[float], bool] | None = None
+) -> list[tuple[np.ndarray, float, float]]:
+    """The covering spheres of ``collision_spheres`` as (centre (3, M), radius, reach), q (M, 7).
+
+    ``reach`` bounds the distance of the sphere's points from the base in any configuration;
+    spheres for which ``skip(reach)`` is true are left out (their centre is None).
+
+    The forward kinematics works on columns of samples (every joint turns about a principal
+    axis of its body), so that large batches of configurations cost little.
+    """
+    base, links, geoms = _collision_chain()
+    flat = q.T  # (7, M)
+    m = flat.shape[1]
+    # rot[k] is the k-th column of the body's rotation matrix, (3, M)
+    rot = [np.repeat(np.eye(3)[:, k : k + 1], m, axis=1) for k in range(3)]
+    pos = np.repeat(base[:, None], m, axis=1)
+    frames = []
+    j = 0
+    for offset, axis in links:
+        pos = pos + sum(rot[k] * offset[k] for k in range(3) if offset[k] != 0)
+        if axis is not None:
+            c, s = np.cos(flat[j]), np.sin(flat[j])
+            u, v = [(1, 2), (2, 0), (0, 1)][axis]  # the plane the joint turns in
+            rot = list(rot)
+            rot[u], rot[v] = c * rot[u] + s * rot[v], c * rot[v] - s * rot[u]
+            j += 1
+        frames.append((pos, rot))
+    chain = np.cumsum([np.linalg.norm(offset) for offset, _ in links])
+    spheres = []
+    for k, offset, local_z, half, radius in geoms:
+        p, r = frames[k]
+        centre = p + sum(r[i] * offset[i] for i in range(3) if offset[i] != 0)
+        if half > 0:
+            spacing = 2.0 * half / (per_capsule - 1)
+            direction = sum(r[i] * local_z[i] for i in range(3) if local_z[i] != 0)
+            for s in np.linspace(-half, half, per_capsule):
+                big = radius + 0.5 * spacing
+                reach = chain[k] + np.linalg.norm(offset) + abs(s) + big
+                out = None if skip is not None and skip(reach) else centre + s * direction
+                spheres.append((out, big, reach))
+        else:
+            reach = chain[k] + np.linalg.norm(offset) + radius
+            spheres.append((None if skip is not None and skip(reach) else centre, radius, reach))
+    return spheres
+
+
+def collision_spheres(q: np.ndarray, per_capsule: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """Spheres that cover the arm's collision geoms at joint angles ``q`` (..., 7).
+
+    A capsule is covered by ``per_capsule`` spheres along its segment (radius enlarged by half
+    their spacing), any other geom by its bounding sphere.
+
+    Returns:
+        ``(centres, radii)``: (..., S, 3) world positions and (S,) radii.
+    """
+    q = np.asarray(q, dtype=float)
+    spheres = _sphere_columns(q.reshape(-1, q.shape[-1]), per_capsule)
+    centres = np.stack([c for c, _, _ in spheres], axis=0).transpose(2, 0, 1)  # (M, S, 3)
+    radii = np.array([r for _, r, _ in spheres])
+    return centres.reshape(q.shape[:-1] + centres.shape[1:]), radii
+
+
+def obstacle_boxes(model: mujoco.MjModel) -> np.ndarray:
+    """The table halves and the net of a scene as axis-aligned boxes (B, 2, 3): centre, half-size.
+
+    The arm-collision sensors watch these (``arm_table``, ``arm_net``).
+    """
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    boxes = []
+    for name in ("table_own", "table_opponent", "net"):
+        geom = model.geom(name)
+        if not np.allclose(np.abs(data.geom(name).xmat.reshape(3, 3)), np.eye(3)):
+            raise ValueError(f"geom {name} is not axis-aligned")
+        boxes.append((data.geom(name).xpos.copy(), geom.size.copy()))
+    return np.array(boxes)
+
+
+def clearance(
+    q: np.ndarray, boxes: np.ndarray, floor_z: float = 0.0, far: float = 0.1
+) -> np.ndarray:
+    """A lower bound (m) of the gap between the arm at ``q`` (..., 7) and the boxes or the floor.
+
+    Computed on the covering spheres of ``collision_spheres``; a sphere that cannot come within
+    ``far`` of an obstacle in any configuration (its reach from the base is too short) counts
+    with that reach bound instead of its position. A positive value means no contact.
+    """
+    base = arm_base_position()
+    q = np.asarray(q, dtype=float)
+    flat = q.reshape(-1, q.shape[-1])
+    distances = [base[2] - floor_z]  # from the base to each obstacle
+    for middle, half in boxes:
+        distances.append(float(np.linalg.norm(np.maximum(np.abs(base - middle) - half, 0.0))))
+    nearest = min(distances)
+    gap = np.full(flat.shape[0], np.inf)
+    for centre, radius, reach in _sphere_columns(flat, 5, skip=lambda r: nearest - r > far):
+        for o, d in enumerate(distances):
+            if d - reach > far:
+                np.minimum(gap, d - reach, out=gap)
+            elif o == 0:
+                np.minimum(gap, centre[2] - floor_z - radius, out=gap)
+            else:
+                middle, half = boxes[o - 1]
+                sq = sum(np.maximum(np.abs(centre[i] - middle[i]) - half[i], 0.0) ** 2
+                         for i in range(3))  # fmt: skip
+                np.minimum(gap, np.sqrt(sq) - radius, out=gap)
+    return gap.reshape(q.shape[:-1])

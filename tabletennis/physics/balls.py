@@ -59,6 +59,52 @@ class BallStates:
         )
 
 
+#: Steps between the kept states of a predicted ball flight (``BallFlight.states``).
+FLIGHT_STRIDE = 8
+
+
+@dataclasses.dataclass(frozen=True)
+class BallFlight:
+    """The ball-only flight that the hitting-plane prediction simulated, kept for the simulator.
+
+    Row ``j`` of ``states`` is the ball at step ``j * FLIGHT_STRIDE`` (time ``j * FLIGHT_STRIDE
+    * TIMESTEP``); the simulator starts an episode's full-scene rollout from one of them instead
+    of simulating the free flight again (``tabletennis.physics.simulator``).
+
+    Attributes:
+        states: (N, J, 13) ball ``qpos`` (7) and ``qvel`` (6) at every ``FLIGHT_STRIDE``-th
+            step (NaN where the prediction stopped simulating the ball).
+        free: (N, J) bool: the step from that state has no ball contact, so a rollout started
+            there continues the flight bit for bit (no warm start matters).
+        contacts: (N, 4, S) bool: the ball touches the robot's half, the opponent's half, the net
+            or the floor in the step from state s (the sensor rows of the ball-only rollout).
+    """
+
+    states: np.ndarray
+    free: np.ndarray
+    contacts: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.states.shape[0])
+
+    def subset(self, idx: np.ndarray | Sequence[int] | slice) -> BallFlight:
+        """The flights ``idx``."""
+        return BallFlight(self.states[idx], self.free[idx], self.contacts[idx])
+
+    @classmethod
+    def concatenate(cls, parts: Sequence[BallFlight]) -> BallFlight:
+        """Join several flights, in order (padded to the longest)."""
+        j = max(p.states.shape[1] for p in parts)
+        s = max(p.contacts.shape[2] for p in parts)
+        states = [np.pad(p.states, ((0, 0), (0, j - p.states.shape[1]), (0, 0)),
+                         constant_values=np.nan) for p in parts]  # fmt: skip
+        free = [np.pad(p.free, ((0, 0), (0, j - p.free.shape[1]))) for p in parts]
+        contacts = [
+            np.pad(p.contacts, ((0, 0), (0, 0), (0, s - p.contacts.shape[2]))) for p in parts
+        ]
+        return cls(np.concatenate(states), np.concatenate(free), np.concatenate(contacts))
+
+
 @dataclasses.dataclass(frozen=True)
 class Stimulus:
     """The predicted crossing of the hitting plane ``x = HITTING_PLANE_X`` by each ball.
@@ -69,28 +115,37 @@ class Stimulus:
         time: (N,) seconds after launch.
         valid: (N,) bool: the ball bounced once on the robot's half, touched nothing else, and
             crossed the plane within the prediction horizon (other fields are NaN where false).
+        flight: the ball-only flight behind the prediction (None: not kept); it is physics, not
+            something the policy sees.
     """
 
     position: np.ndarray
     velocity: np.ndarray
     time: np.ndarray
     valid: np.ndarray
+    flight: BallFlight | None = dataclasses.field(default=None, repr=False, compare=False)
 
     def __len__(self) -> int:
         return int(self.time.shape[0])
 
     def subset(self, idx: np.ndarray | Sequence[int] | slice) -> Stimulus:
         """The stimuli ``idx``."""
-        return Stimulus(self.position[idx], self.velocity[idx], self.time[idx], self.valid[idx])
+        flight = None if self.flight is None else self.flight.subset(idx)
+        return Stimulus(
+            self.position[idx], self.velocity[idx], self.time[idx], self.valid[idx], flight
+        )
 
     @classmethod
     def concatenate(cls, parts: Sequence[Stimulus]) -> Stimulus:
-        """Join several stimuli, in order."""
+        """Join several stimuli, in order (the flights too when every part has one)."""
+        flights = [p.flight for p in parts]
+        keep = bool(parts) and all(f is not None for f in flights)
         return cls(
             np.concatenate([p.position for p in parts]),
             np.concatenate([p.velocity for p in parts]),
             np.concatenate([p.time for p in parts]),
             np.concatenate([p.valid for p in parts]),
+            BallFlight.concatenate(flights) if keep else None,
         )
 
     def in_region(self) -> np.ndarray:

@@ -149,6 +149,101 @@ def _first(mask: np.ndarray, after: np.ndarray | None = None) -> np.ndarray:
     return np.where(found, mask.argmax(axis=1), t)
 
 
+def _events(
+    paddle: np.ndarray,
+    own: np.ndarray,
+    opponent: np.ndarray,
+    net: np.ndarray,
+    floor: np.ndarray,
+    timestep: float,
+    merge_gap: float,
+) -> dict[str, np.ndarray]:
+    """The ball's events (step indices, T where none yet) from (N, T) bool contacts.
+
+    Every event at step j depends on the rows up to j only, so on a partly simulated episode
+    (rows from some frontier on still False) an event before the frontier is final.
+    """
+    for name, a in (("own", own), ("opponent", opponent), ("net", net), ("floor", floor)):
+        if a.shape != paddle.shape:
+            raise ValueError(f"{name} contacts have shape {a.shape}, expected {paddle.shape}")
+    n, t = paddle.shape
+    rows = np.arange(n)
+    gap = max(1, round(merge_gap / timestep))
+    touch = _onsets(paddle, gap)
+    own_on, opp_on, net_on, floor_on = (_onsets(a, 1) for a in (own, opponent, net, floor))
+    ball_event = own_on | opp_on | net_on | floor_on
+    first_event = _first(ball_event)
+    second_event = _first(ball_event, first_event)
+    bounced_own = (first_event < t) & own_on[rows, np.minimum(first_event, t - 1)]
+    hit = _first(touch)
+    legal = bounced_own & (hit > first_event) & (hit < second_event)
+    hit_at = np.where(legal, hit, t)
+    return {
+        "own_on": own_on,
+        "opp_on": opp_on,
+        "net_on": net_on,
+        "floor_on": floor_on,
+        "first_event": first_event,
+        "second_event": second_event,
+        "bounced_own": bounced_own,
+        "hit": hit,
+        "volley": hit < first_event,
+        "legal": legal,
+        "hit_at": hit_at,
+        "landing": _first(own_on | opp_on | floor_on, hit_at),
+        "second_touch": _first(touch, hit_at),
+    }
+
+
+def ball_decided(
+    paddle: np.ndarray,
+    own: np.ndarray,
+    opponent: np.ndarray,
+    net: np.ndarray,
+    floor: np.ndarray,
+    frontier: np.ndarray,
+    *,
+    timestep: float = TIMESTEP,
+    merge_gap: float = 0.005,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Whether the ball's part of each label is final, from the rows simulated so far.
+
+    Args:
+        paddle: (N, T) ball-paddle contacts, simulated for the rows before ``frontier`` (later
+            rows False), as ``label_outcomes`` takes them.
+        own: (N, T) ball-robot's-half contacts, likewise.
+        opponent: (N, T) ball-opponent's-half contacts, likewise.
+        net: (N, T) ball-net contacts, likewise.
+        floor: (N, T) ball-floor contacts, likewise.
+        frontier: (N,) the first row not yet simulated.
+        timestep: seconds per step.
+        merge_gap: as in ``label_outcomes``.
+
+    Returns:
+        ``(decided, hit_legal)``: (N,) bool, no later contact can change the label (apart from
+        arm collisions, which the caller follows), and (N,) bool, a legal hit is known (its
+        landing may still be to come).
+    """
+    paddle, own, opponent, net, floor = (
+        np.asarray(a) > 0 for a in (paddle, own, opponent, net, floor)
+    )
+    ev = _events(paddle, own, opponent, net, floor, timestep, merge_gap)
+    f = np.asarray(frontier)
+    first, second, hit = ev["first_event"], ev["second_event"], ev["hit"]
+    known_hit = hit < f
+    # no legal hit can come: the first contact was not the own half, the second contact came
+    # without a hit between them, or the paddle touched at or before the bounce (a volley)
+    no_legal = (
+        ((first < f) & ~ev["bounced_own"])
+        | ((second < f) & ~((hit > first) & (hit < second)))
+        | (known_hit & (hit <= first))
+    )
+    legal = ev["legal"] & known_hit
+    landed = legal & (ev["landing"] < f)
+    doubled = legal & (ev["second_touch"] < f) & (ev["second_touch"] < ev["landing"])
+    return no_legal | landed | doubled, legal
+
+
 def label_outcomes(
     paddle: np.ndarray,
     own: np.ndarray,
@@ -185,30 +280,17 @@ def label_outcomes(
         np.asarray(a) > 0 for a in (paddle, own, opponent, net, floor, arm)
     )
     n, t = paddle.shape
-    for name, a in (("own", own), ("opponent", opponent), ("net", net), ("floor", floor)):
-        if a.shape != (n, t):
-            raise ValueError(f"{name} contacts have shape {a.shape}, expected {(n, t)}")
+    ev = _events(paddle, own, opponent, net, floor, timestep, merge_gap)
     rows = np.arange(n)
-    gap = max(1, round(merge_gap / timestep))
-    touch = _onsets(paddle, gap)
-    own_on, opp_on, net_on, floor_on = (_onsets(a, 1) for a in (own, opponent, net, floor))
-    ball_event = own_on | opp_on | net_on | floor_on
-
-    first_event = _first(ball_event)
-    second_event = _first(ball_event, first_event)
-    bounced_own = (first_event < t) & own_on[rows, np.minimum(first_event, t - 1)]
-    hit = _first(touch)
-    volley = hit < first_event
-    legal = bounced_own & (hit > first_event) & (hit < second_event)
-
-    hit_at = np.where(legal, hit, t)
-    landing_mask = own_on | opp_on | floor_on
-    landing = _first(landing_mask, hit_at)
+    own_on, opp_on, floor_on = ev["own_on"], ev["opp_on"], ev["floor_on"]
+    volley, legal, landing = ev["volley"], ev["legal"], ev["landing"]
+    hit, second_touch = ev["hit"], ev["second_touch"]
     landed = legal & (landing < t)
     land_idx = np.minimum(landing, t - 1)
-    second_touch = _first(touch, hit_at)
     steps = np.arange(t)[None, :]
-    net_after_hit = (net_on & (steps > hit_at[:, None]) & (steps < landing[:, None])).any(axis=1)
+    net_after_hit = (
+        ev["net_on"] & (steps > ev["hit_at"][:, None]) & (steps < landing[:, None])
+    ).any(axis=1)
 
     label = np.full(n, Outcome.MISS, dtype=np.int64)
     label[legal] = Outcome.TIMEOUT

@@ -26,9 +26,16 @@ import numpy as np
 from mujoco import rollout
 
 from tabletennis.physics import scene
-from tabletennis.physics.balls import BallStates, initial_ball_states
-from tabletennis.physics.constants import TIMESTEP
-from tabletennis.physics.outcomes import EpisodeOutcomes, SensorLayout, label_sensordata
+from tabletennis.physics.arm import arm_base_position, arm_reach
+from tabletennis.physics.balls import FLIGHT_STRIDE, BallFlight, BallStates, initial_ball_states
+from tabletennis.physics.constants import BALL_RADIUS, TIMESTEP
+from tabletennis.physics.outcomes import (
+    EpisodeOutcomes,
+    SensorLayout,
+    ball_decided,
+    label_outcomes,
+    label_sensordata,
+)
 from tabletennis.physics.runtime import capture_mujoco_warnings, default_threads
 
 #: Controls: an array (N or 1, T, nu), or a function ``(start, stop) -> (stop - start, T, nu)``
@@ -48,12 +55,46 @@ class SimulationResult:
             None unless ``keep_states``.
         times: (T',) seconds after launch of the kept frames: 0, stride, 2 stride, ... steps.
         warnings: MuJoCo's warnings during the run (its episodes that blew up are ``INVALID``).
+        steps: physics steps simulated in the full scene and in the ball-only scene, in all.
     """
 
     outcomes: EpisodeOutcomes
     states: np.ndarray | None
     times: np.ndarray
     warnings: tuple[str, ...] = ()
+    steps: tuple[int, int] = (0, 0)
+
+
+#: Steps of the first segment of a decisive run and of each later one (``run_decisive``).
+DECISIVE_SEGMENTS = (256, 64)
+#: Extra distance (m) beyond the arm's reach before the ball may fly on alone after a hit.
+REACH_MARGIN = 0.05
+
+
+@dataclasses.dataclass(frozen=True)
+class StrokeWindow:
+    """Where the full scene is needed in each episode of a decisive run (steps after launch).
+
+    Attributes:
+        start: (N,) the step from which the full scene runs: the arm holds home at rest before
+            it (its controls there are the home targets).
+        arm_clear: (N,) the step from which the arm cannot touch the table, the net or the
+            floor any more (``tabletennis.primitives.strokes.clear_from_step``).
+        skip: (N,) bool, episodes not to simulate at all (flagged ``INVALID`` anyway).
+    """
+
+    start: np.ndarray
+    arm_clear: np.ndarray
+    skip: np.ndarray
+
+
+def _last_free(busy: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Per row, the last index in [lo, hi) where ``busy`` (a, T) is False (lo if none)."""
+    t = busy.shape[1]
+    steps = np.arange(t)[None, :]
+    free = ~busy & (steps >= lo[:, None]) & (steps < hi[:, None])
+    last = t - 1 - np.argmax(free[:, ::-1], axis=1)
+    return np.where(free.any(axis=1), last, lo)
 
 
 def _frame_steps(nstep: int, stride: int) -> np.ndarray:
@@ -108,6 +149,7 @@ class BatchSimulator:
             nthread=self.nthread if self.nthread > 1 else 0
         )
         self._buffers: tuple[np.ndarray, np.ndarray] | None = None
+        self._ball: tuple[mujoco.MjModel, list[mujoco.MjData], SensorLayout] | None = None
 
     def close(self) -> None:
         """Stop the thread pool (also done when the simulator is garbage collected)."""
@@ -215,7 +257,229 @@ class BatchSimulator:
         states_out = None
         if keep_states:
             states_out = np.concatenate(kept) if kept else np.zeros((0, len(frames), self.nstate))
-        return SimulationResult(outcomes, states_out, frames * TIMESTEP, tuple(warnings))
+        steps = (n * (nstep or 0), 0)
+        return SimulationResult(outcomes, states_out, frames * TIMESTEP, tuple(warnings), steps)
+
+    def _ball_model(self) -> tuple[mujoco.MjModel, list[mujoco.MjData], SensorLayout]:
+        if self._ball is None:
+            model = scene.load_model("ball_scene")
+            datas = [mujoco.MjData(model) for _ in range(self.nthread)]
+            self._ball = (model, datas, SensorLayout.from_model(model))
+        return self._ball
+
+    def run_decisive(
+        self,
+        balls: BallStates,
+        controls: Controls,
+        window: StrokeWindow,
+        *,
+        flight: BallFlight | None = None,
+        invalid: np.ndarray | None = None,
+        progress: Callable[[int, int, dict], None] | None = None,
+    ) -> SimulationResult:
+        """Simulate only the steps that decide each episode's outcome (the labels of ``run``).
+
+        - Before ``window.start`` the arm holds home at rest and the ball flies free: the
+          full-scene rollout starts there, from the home state and the ball's state in the
+          prediction's ``flight`` (its last contact-free kept state at or before the start; at
+          launch without a flight). The ball's contacts before it come from the flight.
+        - After a legal hit, once the ball is out of the arm's reach (``arm_reach``; its x
+          below the base's by more than the reach, the ball's radius and ``REACH_MARGIN``, and
+          moving away) and the arm's planned path is clear of the table and net
+          (``window.arm_clear``), the ball flies on alone in ``ball_scene``.
+        - An episode stops once its label is final (``outcomes.ball_decided``, and the arm
+          collided or is clear), or at the horizon.
+
+        The rollouts run in segments (``DECISIVE_SEGMENTS``); an episode goes on from its last
+        state whose step had no contact, so the result does not depend on which episodes share
+        a segment (chunking, threads). Episodes flagged ``invalid`` or ``window.skip`` are not
+        simulated (``INVALID``, no hit, min paddle distance inf). No states are kept.
+
+        Args:
+            balls: the N balls at launch.
+            controls: as for ``run``; T steps fix the horizon.
+            window: the stroke's start and the arm's clear step per episode.
+            flight: the balls' predicted ball-only flight (``Stimulus.flight``), if kept.
+            invalid: (N,) bool, episodes labelled ``INVALID``.
+            progress: optional callback ``progress(done, total, info)`` after every chunk.
+
+        Returns:
+            The outcomes of the N episodes (``states`` None) and the physics steps simulated
+            (``steps``: full scene and ball scene).
+        """
+        n = len(balls)
+        if self._runner is None:
+            raise RuntimeError("the simulator is closed")
+        if callable(controls):
+            get = controls
+        else:
+            full = _check_controls(controls, n, self.model.nu)
+
+            def get(start: int, stop: int) -> np.ndarray:
+                return full if full.shape[0] == 1 else full[start:stop]
+
+        flags = np.zeros(n, dtype=bool) if invalid is None else np.asarray(invalid, dtype=bool)
+        flags = flags | np.asarray(window.skip, dtype=bool)
+        parts: list[EpisodeOutcomes] = []
+        warnings: list[str] = []
+        steps = np.zeros(2, dtype=np.int64)
+        for start in range(0, n, self.chunk_size):
+            stop = min(start + self.chunk_size, n)
+            sl = slice(start, stop)
+            ctrl = _check_controls(get(start, stop), stop - start, self.model.nu)
+            if ctrl.shape[0] != stop - start:
+                ctrl = np.broadcast_to(ctrl, (stop - start,) + ctrl.shape[1:])
+            if not np.isfinite(ctrl).all():
+                raise ValueError("controls contain non-finite values")
+            with capture_mujoco_warnings() as messages:
+                outcomes, used = self._decisive_chunk(
+                    balls.subset(sl),
+                    ctrl,
+                    np.asarray(window.start)[sl],
+                    np.asarray(window.arm_clear)[sl],
+                    None if flight is None else flight.subset(sl),
+                    flags[sl],
+                )
+            warnings.extend(messages)
+            steps += used
+            parts.append(outcomes)
+            if progress is not None:
+                progress(stop, n, {})
+        outcomes = EpisodeOutcomes.concatenate(parts)
+        return SimulationResult(
+            outcomes, None, np.zeros(1), tuple(warnings), steps=(int(steps[0]), int(steps[1]))
+        )
+
+    def _decisive_chunk(
+        self,
+        balls: BallStates,
+        ctrl: np.ndarray,
+        start: np.ndarray,
+        arm_clear: np.ndarray,
+        flight: BallFlight | None,
+        flags: np.ndarray,
+    ) -> tuple[EpisodeOutcomes, np.ndarray]:
+        """One chunk of ``run_decisive``: the outcomes and the (full, ball) steps simulated."""
+        m, horizon = ctrl.shape[0], ctrl.shape[1]
+        ball_model, ball_datas, ball_layout = self._ball_model()
+        qpos_idx, qvel_idx = scene.ball_state_indices(self.model)
+        ball_cols = np.concatenate([[0], qpos_idx, qvel_idx])  # time, qpos, qvel of the ball
+        layout = self.layout
+        # the start: the last contact-free kept flight state at or before the stroke's start
+        begin = np.zeros(m, dtype=np.int64)
+        full_state = initial_ball_states(self.model, balls)
+        contact = np.zeros((5, m, horizon), dtype=bool)  # paddle, own, opponent, net, floor
+        if flight is not None:
+            kept = flight.states.shape[1]
+            limit = np.clip(np.asarray(start, dtype=np.int64), 0, horizon - 1) // FLIGHT_STRIDE
+            usable = flight.free & (np.arange(kept)[None, :] <= limit[:, None])
+            has = usable.any(axis=1)
+            j = np.where(has, kept - 1 - np.argmax(usable[:, ::-1], axis=1), 0)
+            begin = np.where(has, j * FLIGHT_STRIDE, 0)
+            rows = np.flatnonzero(has)
+            full_state[rows, 0] = begin[rows] * TIMESTEP
+            full_state[rows[:, None], np.concatenate([qpos_idx, qvel_idx])[None, :]] = (
+                flight.states[rows, j[rows]]
+            )
+            before = np.arange(min(horizon, flight.contacts.shape[2]))[None, :] < begin[:, None]
+            span = before.shape[1]
+            contact[1:, :, :span] = flight.contacts[:, :, :span].transpose(1, 0, 2) & before
+        arm = np.zeros((m, horizon), dtype=bool)
+        position = np.zeros((m, horizon, 3))
+        distance = np.full((m, horizon), np.inf)
+        bad = np.zeros(m, dtype=bool)
+        # phase: 0 full scene, 1 ball alone, 2 finished
+        phase = np.where(flags, 2, 0)
+        restart = begin.copy()
+        frontier = begin.copy()
+        ball_state = np.zeros((m, len(ball_cols)))
+        reach_x = arm_base_position()[0] - arm_reach() - BALL_RADIUS - REACH_MARGIN
+        first_len, seg_len = DECISIVE_SEGMENTS
+        grow = {0: first_len, 1: first_len}
+        used = np.zeros(2, dtype=np.int64)
+        ball_names = ("ball_own", "ball_opponent", "ball_net", "ball_floor")
+        while (phase < 2).any():
+            for ph in (0, 1):
+                ids = np.flatnonzero(phase == ph)
+                if not ids.size:
+                    continue
+                r = restart[ids]
+                length = int(min(np.max(frontier[ids] - r) + grow[ph], np.max(horizon - r)))
+                grow[ph] = seg_len
+                if ph == 0:
+                    cols = np.minimum(r[:, None] + np.arange(length)[None, :], horizon - 1)
+                    states, sensors = self._runner.rollout(
+                        self.model, self._datas, full_state[ids], ctrl[ids[:, None], cols],
+                        initial_warmstart=np.zeros((ids.size, self.model.nv)),
+                    )  # fmt: skip
+                    lay = layout
+                else:
+                    states, sensors = self._runner.rollout(
+                        ball_model, ball_datas, ball_state[ids], nstep=length,
+                        initial_warmstart=np.zeros((ids.size, ball_model.nv)),
+                    )  # fmt: skip
+                    lay = ball_layout
+                used[ph] += ids.size * length
+                rr = r[:, None] + np.arange(length)[None, :]
+                keep = rr < horizon
+                ii = np.broadcast_to(ids[:, None], rr.shape)[keep]
+                jj = rr[keep]
+                vals = sensors[keep]
+                for c, name in enumerate(ball_names, start=1):
+                    contact[c, ii, jj] = lay.channel(vals, name) > 0
+                position[ii, jj] = vals[:, lay.ball_position]
+                if ph == 0:
+                    contact[0, ii, jj] = lay.channel(vals, "ball_paddle") > 0
+                    arm[ii, jj] = (lay.channel(vals, "arm_table") > 0) | (
+                        lay.channel(vals, "arm_net") > 0
+                    )
+                    distance[ii, jj] = np.nan_to_num(vals[:, layout.paddle_distance], nan=np.inf)
+                clock = sensors[..., lay.clock]
+                expected = rr * TIMESTEP
+                wrong = (np.abs(clock - expected) > 0.5 * TIMESTEP) & keep
+                wrong |= ~np.isfinite(sensors).all(axis=2) & keep
+                bad[ids] |= wrong.any(axis=1)
+                frontier[ids] = np.minimum(r + length, horizon)
+                # where each goes on from: its last state whose step had no contact
+                busy = contact[:, ids].any(axis=0) | arm[ids]
+                nxt = _last_free(busy, r, frontier[ids])
+                at = nxt - r - 1  # row of that state in ``states`` (-1: the initial state)
+                got = at >= 0
+                if ph == 0:
+                    full_state[ids[got]] = states[np.flatnonzero(got), at[got]]
+                else:
+                    ball_state[ids[got]] = states[np.flatnonzero(got), at[got]]
+                restart[ids] = nxt
+            active = np.flatnonzero(phase < 2)
+            f = frontier[active]
+            decided, legal = ball_decided(*(contact[c, active] for c in range(5)), f)
+            collided = arm[active].any(axis=1)
+            arm_done = collided | (f >= arm_clear[active]) | (phase[active] == 1)
+            finished = bad[active] | (f >= horizon) | (decided & arm_done)
+            # a full-scene episode whose ball is out of reach after a legal hit flies on alone
+            s = full_state[active]
+            away = (
+                (phase[active] == 0)
+                & legal
+                & ~decided
+                & (collided | (restart[active] >= arm_clear[active]))
+                & (s[:, qpos_idx[0]] < reach_x)
+                & (s[:, qvel_idx[0]] < 0)
+                & ~finished
+            )
+            go = active[away]
+            ball_state[go] = full_state[go][:, ball_cols]
+            phase[go] = 1
+            frontier[go] = restart[go]
+            phase[active[finished]] = 2
+        outcomes = label_outcomes(
+            *(contact[c] for c in range(5)),
+            arm,
+            position,
+            distance,
+            invalid=bad | flags,
+        )
+        return outcomes, used
 
 
 def simulate_reference(

@@ -18,7 +18,14 @@ import dataclasses
 
 import numpy as np
 
-from tabletennis.physics.arm import HOME_QPOS, JOINT_LIMITS, N_JOINTS, VELOCITY_LIMITS, arm_model
+from tabletennis.physics.arm import (
+    HOME_QPOS,
+    JOINT_LIMITS,
+    N_JOINTS,
+    VELOCITY_LIMITS,
+    arm_model,
+    clearance,
+)
 from tabletennis.physics.balls import Stimulus
 from tabletennis.physics.constants import EPISODE_HORIZON, TIMESTEP
 from tabletennis.primitives.aiming import aim_return, default_target
@@ -253,3 +260,52 @@ def build_controls(
     """
     plan = plan_strokes(library, indices, stimulus, generalize=generalize)
     return controls_from_plan(plan, horizon)
+
+
+#: Spacing (s) of the planned-path samples of ``clear_from_step``.
+CLEARANCE_SAMPLE = 0.002
+
+
+def clear_from_step(
+    plan: StrokePlan,
+    boxes: np.ndarray,
+    margin: float,
+    horizon: float = DEFAULT_HORIZON,
+) -> np.ndarray:
+    """(N,) a physics step from which each planned arm path stays ``margin`` clear.
+
+    Only the follow-through and return (from the planned hit at ``start_time + duration`` to
+    the end of the stroke, then home) are checked: the planned joint path is sampled every
+    ``CLEARANCE_SAMPLE`` s and its clearance to the table halves, the net (``boxes``, from
+    ``arm.obstacle_boxes``) and the floor bounded from below (``arm.clearance``). The result is
+    the step after the last sample closer than ``margin``, and never before the planned hit (0
+    for infeasible strokes, which hold home, when home is clear). ``margin`` must cover the
+    servos' tracking error and the motion between two samples.
+    """
+    n = plan.q_hit.shape[0]
+    steps = int(round(horizon / TIMESTEP))
+    if clearance(np.asarray(HOME_QPOS), boxes) <= margin:
+        return np.full(n, steps, dtype=np.int64)
+    out = np.zeros(n, dtype=np.int64)
+    dmp = StrikingDMP()
+    every = CLEARANCE_SAMPLE
+    hit = plan.start_time + plan.duration
+    for lo in range(0, n, _CHUNK):
+        sl = slice(lo, min(lo + _CHUNK, n))
+        for rt in np.unique(plan.return_time[sl]):
+            rows = lo + np.flatnonzero(plan.feasible[sl] & (plan.return_time[sl] == rt))
+            if not rows.size:
+                continue
+            _, c2 = dmp.coefficients(
+                HOME_QPOS, plan.q_hit[rows], plan.qd_hit[rows], plan.duration[rows], HOME_QPOS,
+                float(rt),
+            )  # fmt: skip
+            count = int(np.ceil(rt / every)) + 1
+            tr = np.minimum(np.arange(count) * every, rt)
+            q = polyval(c2, np.broadcast_to(tr, (rows.size, count)))
+            close = clearance(q, boxes) <= margin  # (r, count)
+            last = count - 1 - np.argmax(close[:, ::-1], axis=1)
+            after = np.where(close.any(axis=1), hit[rows] + tr[np.minimum(last + 1, count - 1)]
+                             + every, hit[rows])  # fmt: skip
+            out[rows] = np.clip(np.ceil(after / TIMESTEP), 0, steps).astype(np.int64)
+    return out

@@ -13,7 +13,13 @@ import numpy as np
 from mujoco import rollout
 
 from tabletennis.physics import scene
-from tabletennis.physics.balls import BallStates, Stimulus, initial_ball_states
+from tabletennis.physics.balls import (
+    FLIGHT_STRIDE,
+    BallFlight,
+    BallStates,
+    Stimulus,
+    initial_ball_states,
+)
 from tabletennis.physics.constants import HITTING_PLANE_X, MAX_ARRIVAL_TIME, TIMESTEP
 from tabletennis.physics.outcomes import SensorLayout
 from tabletennis.physics.runtime import capture_mujoco_warnings, default_threads
@@ -144,7 +150,19 @@ def _ball_trajectories(
     return traj, x, contact
 
 
-def predict_hitting_plane(balls: BallStates, *, nthread: int | None = None) -> Stimulus:
+def _flight(traj: np.ndarray, contact: np.ndarray, qpos_idx, qvel_idx) -> BallFlight:
+    """The kept part of a chunk's ball-only trajectories (see ``BallFlight``)."""
+    cols = np.concatenate([qpos_idx, qvel_idx])
+    rows = np.arange(0, contact.shape[2], FLIGHT_STRIDE)
+    states = traj[:, rows][:, :, cols]
+    touching = contact.any(axis=0)  # (m, nstep)
+    free = ~touching[:, rows] & np.isfinite(states).all(axis=2)
+    return BallFlight(states, free, np.ascontiguousarray(contact.transpose(1, 0, 2)))
+
+
+def predict_hitting_plane(
+    balls: BallStates, *, nthread: int | None = None, keep_flight: bool = True
+) -> Stimulus:
     """Predict where and when each ball crosses the hitting plane (ball-only simulation).
 
     The balls fly in ``ball_scene`` (same air and contacts as the full scene, no arm) for
@@ -154,6 +172,8 @@ def predict_hitting_plane(balls: BallStates, *, nthread: int | None = None) -> S
     Args:
         balls: the launched balls.
         nthread: rollout threads (default: one per core).
+        keep_flight: keep the simulated flight (``Stimulus.flight``) for the simulator, which
+            then starts each episode's full-scene rollout where the stroke starts.
 
     Returns:
         The stimulus of every ball (``valid`` false where it does not bounce once on the
@@ -170,6 +190,7 @@ def predict_hitting_plane(balls: BallStates, *, nthread: int | None = None) -> S
     velocity = np.full((n, 3), np.nan)
     time = np.full(n, np.nan)
     valid = np.zeros(n, dtype=bool)
+    flights: list[BallFlight] = []
     datas = [mujoco.MjData(model) for _ in range(max(nthread, 1))]
     x_index = int(qpos_idx[0])
     # A ball that blows up makes MuJoCo warn (and reset it): caught here, not printed (its
@@ -198,4 +219,7 @@ def predict_hitting_plane(balls: BallStates, *, nthread: int | None = None) -> S
                 velocity[sl] = np.where(ok[:, None], v0 + frac[:, None] * (v1 - v0), np.nan)
             time[sl] = np.where(ok, (k + frac) * TIMESTEP, np.nan)
             valid[sl] = ok
-    return Stimulus(position, velocity, time, valid)
+            if keep_flight:
+                flights.append(_flight(traj, contact, qpos_idx, qvel_idx))
+    flight = BallFlight.concatenate(flights) if keep_flight and flights else None
+    return Stimulus(position, velocity, time, valid, flight)

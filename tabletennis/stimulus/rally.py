@@ -123,7 +123,7 @@ def rally_pool(path: str) -> BallStates:
     if keep is None or keep.shape != (len(balls),) or keep.dtype != bool:
         keep = np.zeros(len(balls), dtype=bool)
         towards = balls.velocity[:, 0] > 0  # balls flying away from the robot never arrive
-        stimulus = predict_hitting_plane(balls.subset(towards))
+        stimulus = predict_hitting_plane(balls.subset(towards), keep_flight=False)
         keep[towards] = stimulus.valid & (stimulus.time <= MAX_ARRIVAL_TIME)
         try:
             buffer = io.BytesIO()
