@@ -2,16 +2,17 @@
 
 The episodes are drawn as ``evaluate`` draws them (batch b from ``default_rng([seed, b])``: the
 serves of ``--launcher``, then the primitive choices of the ``--policy``, uniform by default),
-and played once in each mode (``tabletennis.episodes.simulate_episodes``). The outcomes of a mode
-can be saved (``--save-full``, ``--save-decisive``) and loaded instead of simulated again
-(``--load-full``, ``--load-decisive``), so that a long reference run is made once.
+and every batch is played in both modes (``tabletennis.episodes.simulate_episodes`` with and
+without ``full_horizon``). With ``--save PREFIX`` the outcomes of both modes so far are written
+after every batch (``PREFIX-full.npz``, ``PREFIX-decisive.npz``), so a long run that is stopped
+still leaves matched results; ``--report PREFIX`` compares saved results without simulating.
 
     python scripts/check_decisive.py --launcher default --episodes 10000 --seed 0
-        [--save-full ref.npz | --load-full ref.npz] [--json]
+        [--save PREFIX | --report PREFIX]
 
-Prints the agreement, each kind of disagreement (reference label -> decisive label) with its
-count and episode indices, the largest landing-point difference of the returned balls whose
-labels agree, the physics steps per episode of each mode and their wall times.
+Prints (JSON) the agreement, each kind of disagreement (reference label -> decisive label) with
+its count and first episode indices, the largest landing-point difference of the returned balls
+whose labels agree, the physics steps per episode of each mode and their simulation seconds.
 """
 
 from __future__ import annotations
@@ -30,39 +31,75 @@ from tabletennis.primitives.library import default_library
 from tabletennis.stimulus.source import BallSource
 
 FIELDS = ("label", "landing_point", "hit_time", "min_paddle_distance")
+MODES = ("full", "decisive")
 
 
-def play(args, full_horizon: bool) -> dict:
-    """Play the episodes in one mode; returns the outcome arrays, steps and seconds."""
+def play(args) -> dict[str, dict[str, np.ndarray]]:
+    """Play the episodes batch by batch in both modes; returns the outcome arrays per mode."""
     library = default_library()
     policy = initial_policy(args.policy, library)
     source = BallSource(launcher=args.launcher)
-    parts = {k: [] for k in FIELDS}
-    steps = np.zeros(2)
-    seconds = 0.0
+    parts = {mode: {k: [] for k in FIELDS} for mode in MODES}
+    steps = {mode: np.zeros(2) for mode in MODES}
+    seconds = dict.fromkeys(MODES, 0.0)
+    runs: dict[str, dict[str, np.ndarray]] = {}
     with BatchSimulator(nthread=args.threads) as sim:
         for b, lo in enumerate(range(0, args.episodes, args.batch_size)):
             size = min(args.batch_size, args.episodes - lo)
             rng = np.random.default_rng([args.seed, b])
             incoming = source.draw(lo, size, rng)
             chosen = policy.sample(incoming.stimulus, rng)
-            t0 = time.perf_counter()
-            result = simulate_episodes(
-                library,
-                incoming.balls,
-                chosen,
-                stimulus=incoming.stimulus,
-                simulator=sim,
-                full_horizon=full_horizon,
-            )
-            seconds += time.perf_counter() - t0
-            steps += result.steps
-            for k in FIELDS:
-                parts[k].append(getattr(result.outcomes, k))
-    out = {k: np.concatenate(v) for k, v in parts.items()}
-    out["steps"] = steps / args.episodes
-    out["seconds"] = np.array(seconds)
-    return out
+            for mode in MODES:
+                t0 = time.perf_counter()
+                result = simulate_episodes(
+                    library,
+                    incoming.balls,
+                    chosen,
+                    stimulus=incoming.stimulus,
+                    simulator=sim,
+                    full_horizon=mode == "full",
+                )
+                seconds[mode] += time.perf_counter() - t0
+                steps[mode] += result.steps
+                for k in FIELDS:
+                    parts[mode][k].append(getattr(result.outcomes, k))
+            done = lo + size
+            for mode in MODES:
+                runs[mode] = {k: np.concatenate(v) for k, v in parts[mode].items()}
+                runs[mode]["steps"] = steps[mode] / done
+                runs[mode]["seconds"] = np.array(seconds[mode])
+                if args.save:
+                    np.savez(f"{args.save}-{mode}.npz", **runs[mode])
+    return runs
+
+
+def compare(runs: dict[str, dict[str, np.ndarray]], launcher: str) -> dict:
+    """The agreement report of the two modes' outcomes."""
+    ref, new = runs["full"], runs["decisive"]
+    n = min(len(ref["label"]), len(new["label"]))
+    ref = {k: v[:n] if np.ndim(v) and k in FIELDS else v for k, v in ref.items()}
+    new = {k: v[:n] if np.ndim(v) and k in FIELDS else v for k, v in new.items()}
+    agree = ref["label"] == new["label"]
+    kinds: dict[str, list[int]] = {}
+    for i in np.flatnonzero(~agree):
+        key = f"{Outcome(ref['label'][i]).name}->{Outcome(new['label'][i]).name}"
+        kinds.setdefault(key, []).append(int(i))
+    returned = agree & (ref["label"] == Outcome.RETURNED)
+    landing = np.abs(ref["landing_point"][returned] - new["landing_point"][returned])
+    return {
+        "launcher": launcher,
+        "episodes": int(n),
+        "agreement": float(agree.mean()) if n else 1.0,
+        "disagreements": {k: {"count": len(v), "episodes": v[:20]} for k, v in kinds.items()},
+        "returned": int(returned.sum()),
+        "landing_max_diff_m": float(landing.max()) if landing.size else 0.0,
+        "hit_time_equal": bool(
+            np.array_equal(ref["hit_time"][agree], new["hit_time"][agree], equal_nan=True)
+        ),
+        "full_counts": {o.name: int((ref["label"] == o).sum()) for o in Outcome},
+        "steps_per_episode": {m: runs[m]["steps"].tolist() for m in MODES},
+        "seconds": {m: float(runs[m]["seconds"]) for m in MODES},
+    }
 
 
 def main() -> None:
@@ -73,51 +110,14 @@ def main() -> None:
     parser.add_argument("--batch-size", type=int, default=250)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=None)
-    for mode in ("full", "decisive"):
-        parser.add_argument(f"--save-{mode}")
-        parser.add_argument(f"--load-{mode}")
-    parser.add_argument("--only", choices=("full", "decisive"))
-    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--save", metavar="PREFIX")
+    parser.add_argument("--report", metavar="PREFIX")
     args = parser.parse_args()
-
-    runs = {}
-    for mode in ("full", "decisive"):
-        if args.only and args.only != mode:
-            continue
-        load, save = getattr(args, f"load_{mode}"), getattr(args, f"save_{mode}")
-        if load:
-            runs[mode] = dict(np.load(load))
-        else:
-            runs[mode] = play(args, full_horizon=mode == "full")
-        if save:
-            np.savez(save, **runs[mode])
-    if len(runs) < 2:
-        run = next(iter(runs.values()))
-        print(json.dumps({"steps": run["steps"].tolist(), "seconds": float(run["seconds"])}))
-        return
-    ref, new = runs["full"], runs["decisive"]
-    agree = ref["label"] == new["label"]
-    kinds: dict[str, list[int]] = {}
-    for i in np.flatnonzero(~agree):
-        key = f"{Outcome(ref['label'][i]).name}->{Outcome(new['label'][i]).name}"
-        kinds.setdefault(key, []).append(int(i))
-    returned = agree & (ref["label"] == Outcome.RETURNED)
-    landing = np.abs(ref["landing_point"][returned] - new["landing_point"][returned])
-    report = {
-        "launcher": args.launcher,
-        "episodes": int(len(agree)),
-        "agreement": float(agree.mean()),
-        "disagreements": {k: {"count": len(v), "episodes": v[:20]} for k, v in kinds.items()},
-        "returned": int(returned.sum()),
-        "landing_max_diff_m": float(landing.max()) if landing.size else 0.0,
-        "hit_time_equal": bool(
-            np.array_equal(ref["hit_time"][agree], new["hit_time"][agree], equal_nan=True)
-        ),
-        "full_counts": {o.name: int((ref["label"] == o).sum()) for o in Outcome},
-        "steps_per_episode": {"full": ref["steps"].tolist(), "decisive": new["steps"].tolist()},
-        "seconds": {"full": float(ref["seconds"]), "decisive": float(new["seconds"])},
-    }
-    print(json.dumps(report, indent=None if args.json else 1))
+    if args.report:
+        runs = {m: dict(np.load(f"{args.report}-{m}.npz")) for m in MODES}
+    else:
+        runs = play(args)
+    print(json.dumps(compare(runs, args.launcher)))
 
 
 if __name__ == "__main__":

@@ -48,9 +48,14 @@ class Backend(Protocol):
         batches: Sequence[EpisodeBatch],
         *,
         generalize: bool = True,
+        full_horizon: bool = False,
         progress: Progress | None = None,
     ) -> list[EpisodeOutcomes]:
-        """Simulate every batch; returns one ``EpisodeOutcomes`` per batch, in order."""
+        """Simulate every batch; returns one ``EpisodeOutcomes`` per batch, in order.
+
+        ``full_horizon`` simulates every episode's whole horizon in the full scene (the
+        reference) instead of only the steps that decide it (``simulate_episodes``).
+        """
         ...
 
 
@@ -78,6 +83,7 @@ class LocalBackend:
         batches: Sequence[EpisodeBatch],
         *,
         generalize: bool = True,
+        full_horizon: bool = False,
         progress: Progress | None = None,
     ) -> list[EpisodeOutcomes]:
         """Simulate the batches one after another with ``tabletennis.episodes.play_episodes``."""
@@ -92,6 +98,7 @@ class LocalBackend:
                     stimulus=batch.stimulus,
                     generalize=generalize,
                     simulator=simulator,
+                    full_horizon=full_horizon,
                 )
             )
             if progress is not None:
@@ -114,6 +121,7 @@ def play_split(
     stimulus: Stimulus | None = None,
     generalize: bool = True,
     batch_size: int = 256,
+    full_horizon: bool = False,
     progress: Progress | None = None,
 ) -> EpisodeOutcomes:
     """Play one long list of episodes on ``backend`` in batches of ``batch_size``; one result.
@@ -129,6 +137,7 @@ def play_split(
         stimulus: the balls' predicted hitting-plane crossing (computed per batch when None).
         generalize: adapt the primitives to the predicted balls.
         batch_size: episodes per batch (> 0).
+        full_horizon: simulate every episode's whole horizon (the reference).
         progress: ``progress(done_episodes, N, {})`` as batches finish.
 
     Returns:
@@ -148,5 +157,7 @@ def play_split(
         if progress is not None:
             progress(min(n, done * batch_size), n, info)
 
-    results = backend.play_batches(library, batches, generalize=generalize, progress=report)
+    results = backend.play_batches(
+        library, batches, generalize=generalize, full_horizon=full_horizon, progress=report
+    )
     return EpisodeOutcomes.concatenate(results) if results else EpisodeOutcomes.empty()

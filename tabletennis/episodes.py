@@ -18,17 +18,19 @@ import numpy as np
 from reps.softmax import sample_categorical
 from tabletennis.errors import UsageError
 from tabletennis.io.recording import DEFAULT_STATE_STRIDE, RecordingSummary, write_recording
-from tabletennis.physics.arm import obstacle_boxes
+from tabletennis.physics.arm import blade_centre, obstacle_boxes
 from tabletennis.physics.balls import BallStates, Stimulus
 from tabletennis.physics.constants import TIMESTEP
 from tabletennis.physics.outcomes import EpisodeOutcomes
 from tabletennis.physics.simulator import BatchSimulator, SimulationResult, StrokeWindow
 from tabletennis.policy.gating import GatingPolicy
+from tabletennis.primitives.dmp import polyval
 from tabletennis.primitives.library import PrimitiveLibrary
 from tabletennis.primitives.strokes import (
     StrokePlan,
     clear_from_step,
     controls_from_plan,
+    follow_through,
     plan_strokes,
 )
 from tabletennis.stimulus.prediction import predict_hitting_plane
@@ -54,7 +56,22 @@ def stroke_window(
     start_time = np.where(valid, np.nan_to_num(plan.start_time), 0.0)
     start = np.floor(start_time / TIMESTEP + 1e-9).astype(np.int64)
     boxes = obstacle_boxes(simulator.model)
-    return StrokeWindow(start, clear_from_step(plan, boxes, ARM_MARGIN), np.asarray(invalid))
+    follow = follow_through(plan)
+    hit_time = plan.start_time + plan.duration
+    _, radius = blade_centre(np.asarray(plan.q_hit[:1]))
+
+    def blade(episodes: np.ndarray, steps: np.ndarray) -> np.ndarray:
+        tr = steps * TIMESTEP - hit_time[episodes, None]
+        tr = np.clip(tr, 0.0, plan.return_time[episodes, None])
+        return blade_centre(polyval(follow[episodes], tr))[0]
+
+    return StrokeWindow(
+        start,
+        clear_from_step(plan, boxes, ARM_MARGIN, follow=follow),
+        np.asarray(invalid),
+        blade,
+        radius,
+    )
 
 
 def simulate_episodes(

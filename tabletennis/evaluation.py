@@ -89,6 +89,7 @@ def play_policy(
     generalize: bool = True,
     greedy: bool = False,
     backend: Backend | None = None,
+    full_horizon: bool = False,
     progress: Progress | None = None,
 ) -> PlayedEpisodes:
     """Play ``episodes`` episodes: batch b draws from ``default_rng([*seed_key, b])``.
@@ -104,6 +105,7 @@ def play_policy(
         generalize: adapt the chosen primitive to the predicted ball.
         greedy: pick the most probable primitive instead of sampling.
         backend: runs the batches (default ``LocalBackend()``).
+        full_horizon: simulate every episode's whole horizon (the reference).
         progress: ``progress(done_episodes, episodes, {"success_rate": …})``.
 
     Returns:
@@ -132,7 +134,9 @@ def play_policy(
             logps.append(logp[np.arange(len(a)), a])
             jobs.append(EpisodeBatch(balls, a, stimulus))
         t0 = time.perf_counter()
-        results = backend.play_batches(library, jobs, generalize=generalize)
+        results = backend.play_batches(
+            library, jobs, generalize=generalize, full_horizon=full_horizon
+        )
         seconds += time.perf_counter() - t0
         for res in results:
             rewards.append(np.asarray(res.reward, dtype=float))
@@ -244,6 +248,7 @@ def evaluate(
     greedy: bool = False,
     batch_size: int = DEFAULT_BATCH_SIZE,
     backend: Backend | None = None,
+    full_horizon: bool = False,
     progress: Progress | None = None,
 ) -> EvaluationResult:
     """The success rate of ``policy`` over ``episodes`` headless episodes.
@@ -259,6 +264,7 @@ def evaluate(
         greedy: pick the most probable primitive instead of sampling from the gating.
         batch_size: episodes per batch.
         backend: runs the batches (default ``LocalBackend()``).
+        full_horizon: simulate every episode's whole horizon (the reference).
         progress: ``progress(done, total, info)`` callback.
 
     Returns:
@@ -282,6 +288,7 @@ def evaluate(
         generalize=generalize,
         greedy=greedy,
         backend=backend,
+        full_horizon=full_horizon,
         progress=progress,
     )
     seconds = time.perf_counter() - t0

@@ -71,6 +71,7 @@ def oracle(
     stimulus: Stimulus | None = None,
     backend: Backend | None = None,
     batch_size: int = 256,
+    full_horizon: bool = False,
     progress: Progress | None = None,
 ) -> OracleResult:
     """Try every primitive of the library against every ball (the ceiling of selection).
@@ -83,6 +84,7 @@ def oracle(
         backend: Where the episodes run (default: a ``LocalBackend`` of this process, closed
             afterwards); the outcomes are the same on every backend.
         batch_size: Episodes per batch.
+        full_horizon: Simulate every episode's whole horizon (the reference).
         progress: Optional callback ``progress(done, total, info)`` over the N * K episodes.
     """
     start = time.perf_counter()
@@ -102,6 +104,7 @@ def oracle(
             stimulus=stimulus.subset(rows),
             generalize=generalize,
             batch_size=batch_size,
+            full_horizon=full_horizon,
             progress=progress,
         )
     finally:

@@ -101,7 +101,11 @@ def worker_simulator(threads: int) -> BatchSimulator:
 
 
 def play_batch(
-    library: PrimitiveLibrary, batch: EpisodeBatch, generalize: bool, threads: int
+    library: PrimitiveLibrary,
+    batch: EpisodeBatch,
+    generalize: bool,
+    threads: int,
+    full_horizon: bool = False,
 ) -> EpisodeOutcomes:
     """Play one batch on this process's simulator; the body of a Ray task.
 
@@ -110,6 +114,7 @@ def play_batch(
         batch: the episodes (balls, chosen primitives, predicted stimulus).
         generalize: adapt the chosen primitives to the predicted balls.
         threads: simulation threads (the CPUs the task holds).
+        full_horizon: simulate every episode's whole horizon (the reference).
 
     Returns:
         The batch's ``EpisodeOutcomes``.
@@ -121,6 +126,7 @@ def play_batch(
         stimulus=batch.stimulus,
         generalize=generalize,
         simulator=worker_simulator(threads),
+        full_horizon=full_horizon,
     )
 
 
@@ -228,6 +234,7 @@ class RayBackend:
         batches: Sequence[EpisodeBatch],
         *,
         generalize: bool = True,
+        full_horizon: bool = False,
         progress: Progress | None = None,
     ) -> list[EpisodeOutcomes]:
         """Simulate every batch on the cluster; returns one ``EpisodeOutcomes`` per batch, in order.
@@ -240,7 +247,9 @@ class RayBackend:
         refs = []
         for b, batch in enumerate(batches):
             for part in split_batch(batch, self.task_episodes):
-                refs.append(self._remote.remote(lib, part, generalize, self.threads_per_task))
+                refs.append(
+                    self._remote.remote(lib, part, generalize, self.threads_per_task, full_horizon)
+                )
                 owner.append(b)
         remaining = np.bincount(owner, minlength=len(batches)) if owner else np.zeros(0, int)
         index = {ref: i for i, ref in enumerate(refs)}

@@ -75,6 +75,8 @@ class TrainingConfig:
             ``reps_gating_update``).
         batch_size: episodes per batch.
         generalize: adapt the chosen primitive to the predicted ball.
+        full_horizon: simulate every episode's whole horizon in the full scene (the reference)
+            instead of only the steps that decide it.
         record_every: record episodes into out/recordings every this many iterations (0: never).
         record_episodes: episodes per recording.
         resume: continue the run found in ``out``.
@@ -128,6 +130,7 @@ class TrainingConfig:
         default=DEFAULT_BATCH_SIZE, metadata=option("episodes per batch", check="positive")
     )
     generalize: bool = True
+    full_horizon: bool = False
     record_every: int = field(
         default=0,
         metadata=option(
@@ -372,6 +375,7 @@ def train(
             batch_size=config.batch_size,
             generalize=config.generalize,
             backend=backend,
+            full_horizon=config.full_horizon,
         )
         state.buffer.append(
             {

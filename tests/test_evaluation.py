@@ -138,7 +138,7 @@ class FakeBackend:
     def __init__(self):
         self.calls = 0
 
-    def play_batches(self, library, batches, *, generalize=True, progress=None):
+    def play_batches(self, library, batches, *, generalize=True, full_horizon=False, progress=None):
         out = []
         for b in batches:
             self.calls += 1

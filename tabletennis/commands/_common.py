@@ -144,7 +144,7 @@ def add_policy_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def add_library_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add ``--library FILE`` and ``--no-generalize``."""
+    """Add ``--library FILE``, ``--no-generalize`` and ``--full-horizon``."""
     parser.add_argument(
         "--library", type=Path, metavar="FILE", help="primitive library (default: the packaged one)"
     )
@@ -152,6 +152,13 @@ def add_library_arguments(parser: argparse.ArgumentParser) -> None:
         "--no-generalize",
         action="store_true",
         help="play the primitives as stored, without adapting them to the ball",
+    )
+    parser.add_argument(
+        "--full-horizon",
+        action="store_true",
+        help="simulate every episode's whole horizon in the full scene (the reference; slower) "
+        "instead of only the steps that decide its outcome (recordings always keep whole "
+        "episodes)",
     )
 
 

@@ -87,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
             greedy=args.greedy,
             batch_size=args.batch_size or DEFAULT_BATCH_SIZE,
             backend=backend,
+            full_horizon=args.full_horizon,
             progress=bar,
         )
     finally:

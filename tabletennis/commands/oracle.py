@@ -59,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
             stimulus=incoming.stimulus,
             generalize=not args.no_generalize,
             backend=backend,
+            full_horizon=args.full_horizon,
             progress=bar,
         )
     finally:

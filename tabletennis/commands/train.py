@@ -50,6 +50,7 @@ def config_from_args(args: argparse.Namespace) -> TrainingConfig:
         balls_file=str(args.balls) if args.balls else None,
         library_file=str(args.library) if args.library else None,
         generalize=not args.no_generalize,
+        full_horizon=args.full_horizon,
         resume=args.resume,
     )
 

@@ -138,21 +138,15 @@ def arm_base_position() -> np.ndarray:
     return _collision_chain()[0].copy()
 
 
-def _sphere_columns(
-    q: np.ndarray, per_capsule: int, skip: Callable[[float], bool] | None = None
-) -> list[tuple[np.ndarray, float, float]]:
-    """The covering spheres of ``collision_spheres`` as (centre (3, M), radius, reach), q (M, 7).
+def _frames(q: np.ndarray) -> list[tuple[np.ndarray, list[np.ndarray]]]:
+    """World frames of the chain's bodies for joint angles q (M, 7), as columns of samples.
 
-    ``reach`` bounds the distance of the sphere's points from the base in any configuration;
-    spheres for which ``skip(reach)`` is true are left out (their centre is None).
-
-    The forward kinematics works on columns of samples (every joint turns about a principal
-    axis of its body), so that large batches of configurations cost little.
+    Each is (position (3, M), the three columns of its rotation matrix, each (3, M)); every
+    joint turns about a principal axis of its body, so a rotation is a few array operations.
     """
-    base, links, geoms = _collision_chain()
+    base, links, _ = _collision_chain()
     flat = q.T  # (7, M)
     m = flat.shape[1]
-    # rot[k] is the k-th column of the body's rotation matrix, (3, M)
     rot = [np.repeat(np.eye(3)[:, k : k + 1], m, axis=1) for k in range(3)]
     pos = np.repeat(base[:, None], m, axis=1)
     frames = []
@@ -166,6 +160,40 @@ def _sphere_columns(
             rot[u], rot[v] = c * rot[u] + s * rot[v], c * rot[v] - s * rot[u]
             j += 1
         frames.append((pos, rot))
+    return frames
+
+
+def blade_centre(q: np.ndarray) -> tuple[np.ndarray, float]:
+    """The paddle blade's centre (..., 3) at joint angles q (..., 7) and its bounding radius.
+
+    The ball touches the arm only through the blade (the scene's one ball-arm contact pair).
+    """
+    _, _, geoms = _collision_chain()
+    q = np.asarray(q, dtype=float)
+    k, offset, _, _, radius = geoms[_blade_index()]
+    p, r = _frames(q.reshape(-1, q.shape[-1]))[k]
+    centre = p + sum(r[i] * offset[i] for i in range(3) if offset[i] != 0)
+    return centre.T.reshape(q.shape[:-1] + (3,)), float(radius)
+
+
+@functools.cache
+def _blade_index() -> int:
+    model = arm_model()
+    collide = [g for g in range(model.ngeom) if model.geom_contype[g] or model.geom_conaffinity[g]]
+    return collide.index(model.geom(PADDLE_GEOM).id)
+
+
+def _sphere_columns(
+    q: np.ndarray, per_capsule: int, skip: Callable[[float], bool] | None = None
+) -> list[tuple[np.ndarray, float, float]]:
+    """The covering spheres of ``collision_spheres`` as (centre (3, M), radius, reach), q (M, 7).
+
+    ``reach`` bounds the distance of the sphere's points from the base in any configuration;
+    spheres for which ``skip(reach)`` is true are left out (their centre is None).
+
+    """
+    _, links, geoms = _collision_chain()
+    frames = _frames(q)
     chain = np.cumsum([np.linalg.norm(offset) for offset, _ in links])
     spheres = []
     for k, offset, local_z, half, radius in geoms:

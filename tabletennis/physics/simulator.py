@@ -67,8 +67,10 @@ class SimulationResult:
 
 #: Steps of the first segment of a decisive run and of each later one (``run_decisive``).
 DECISIVE_SEGMENTS = (256, 64)
-#: Extra distance (m) beyond the arm's reach before the ball may fly on alone after a hit.
-REACH_MARGIN = 0.05
+#: The ball flies alone only while its centre stays this far (m) beyond the planned blade's
+#: bounding sphere and its own radius: 6x the servos' largest tracking error measured (3 mm)
+#: plus the blade's motion in a step.
+BLADE_MARGIN = 0.02
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,13 +81,19 @@ class StrokeWindow:
         start: (N,) the step from which the full scene runs: the arm holds home at rest before
             it (its controls there are the home targets).
         arm_clear: (N,) the step from which the arm cannot touch the table, the net or the
-            floor any more (``tabletennis.primitives.strokes.clear_from_step``).
+            floor any more (``tabletennis.primitives.strokes.clear_from_step``); never before
+            the planned hit.
         skip: (N,) bool, episodes not to simulate at all (flagged ``INVALID`` anyway).
+        blade: ``blade(episodes, steps)``: the planned blade centre (a, L, 3) of the episodes
+            (indices into the N) at ``steps`` (a, L), from ``arm_clear`` on.
+        blade_radius: the blade's bounding radius (m).
     """
 
     start: np.ndarray
     arm_clear: np.ndarray
     skip: np.ndarray
+    blade: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    blade_radius: float
 
 
 def _last_free(busy: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -283,10 +291,13 @@ class BatchSimulator:
           full-scene rollout starts there, from the home state and the ball's state in the
           prediction's ``flight`` (its last contact-free kept state at or before the start; at
           launch without a flight). The ball's contacts before it come from the flight.
-        - After a legal hit, once the ball is out of the arm's reach (``arm_reach``; its x
-          below the base's by more than the reach, the ball's radius and ``REACH_MARGIN``, and
-          moving away) and the arm's planned path is clear of the table and net
-          (``window.arm_clear``), the ball flies on alone in ``ball_scene``.
+        - Once the arm's planned path is clear of the table, the net and the floor
+          (``window.arm_clear``, never before the planned hit), and the ball is free, more than
+          ``BLADE_MARGIN`` beyond the planned blade and moving away from it, the ball flies on
+          alone in ``ball_scene`` (the arm cannot touch it but with the blade). Its flight is
+          checked against the planned blade wherever it is within the arm's reach
+          (``arm_reach``): should it come within the margin again, the episode goes back to
+          the full scene from where it left it.
         - An episode stops once its label is final (``outcomes.ball_decided``, and the arm
           collided or is clear), or at the horizon.
 
@@ -337,6 +348,8 @@ class BatchSimulator:
                     ctrl,
                     np.asarray(window.start)[sl],
                     np.asarray(window.arm_clear)[sl],
+                    lambda rows, at, lo=start: window.blade(rows + lo, at),
+                    window.blade_radius,
                     None if flight is None else flight.subset(sl),
                     flags[sl],
                 )
@@ -356,6 +369,8 @@ class BatchSimulator:
         ctrl: np.ndarray,
         start: np.ndarray,
         arm_clear: np.ndarray,
+        blade: Callable[[np.ndarray, np.ndarray], np.ndarray],
+        blade_radius: float,
         flight: BallFlight | None,
         flags: np.ndarray,
     ) -> tuple[EpisodeOutcomes, np.ndarray]:
@@ -393,7 +408,12 @@ class BatchSimulator:
         restart = begin.copy()
         frontier = begin.copy()
         ball_state = np.zeros((m, len(ball_cols)))
-        reach_x = arm_base_position()[0] - arm_reach() - BALL_RADIUS - REACH_MARGIN
+        base = arm_base_position()
+        near = blade_radius + BALL_RADIUS + BLADE_MARGIN  # closer than this: the full scene
+        reach = arm_reach() + BALL_RADIUS + BLADE_MARGIN
+        left = np.zeros(m, dtype=np.int64)  # where each ball-alone flight left the full scene
+        left_state = np.zeros_like(full_state)
+        hold = np.zeros(m, dtype=np.int64)  # no flying alone before this step
         first_len, seg_len = DECISIVE_SEGMENTS
         grow = {0: first_len, 1: first_len}
         used = np.zeros(2, dtype=np.int64)
@@ -450,28 +470,37 @@ class BatchSimulator:
                 else:
                     ball_state[ids[got]] = states[np.flatnonzero(got), at[got]]
                 restart[ids] = nxt
+                if ph == 1:
+                    self._check_flights(
+                        ids, r, left, frontier, position, blade, base, reach, near, horizon,
+                        back=(phase, restart, full_state, left_state, hold, contact, arm,
+                              distance),
+                    )  # fmt: skip
             active = np.flatnonzero(phase < 2)
             f = frontier[active]
-            decided, legal = ball_decided(*(contact[c, active] for c in range(5)), f)
+            decided, _ = ball_decided(*(contact[c, active] for c in range(5)), f)
             collided = arm[active].any(axis=1)
             arm_done = collided | (f >= arm_clear[active]) | (phase[active] == 1)
             finished = bad[active] | (f >= horizon) | (decided & arm_done)
-            # a full-scene episode whose ball is out of reach after a legal hit flies on alone
-            s = full_state[active]
-            away = (
-                (phase[active] == 0)
-                & legal
-                & ~decided
-                & (collided | (restart[active] >= arm_clear[active]))
-                & (s[:, qpos_idx[0]] < reach_x)
-                & (s[:, qvel_idx[0]] < 0)
-                & ~finished
-            )
-            go = active[away]
-            ball_state[go] = full_state[go][:, ball_cols]
-            phase[go] = 1
-            frontier[go] = restart[go]
             phase[active[finished]] = 2
+            # full-scene episodes whose arm is done and whose ball is clear of the blade
+            cand = active[(phase[active] == 0) & ~finished]
+            r = restart[cand]
+            cand = cand[(collided[np.searchsorted(active, cand)] | (r >= arm_clear[cand]))
+                        & (r >= hold[cand])]  # fmt: skip
+            if cand.size:
+                r = restart[cand]
+                s = full_state[cand]
+                p, v = s[:, qpos_idx[:3]], s[:, qvel_idx[:3]]
+                centres = blade(cand, np.stack([r, r + 1], axis=1))
+                gap = p - centres[:, 0]
+                opening = np.einsum("ij,ij->i", gap, v - (centres[:, 1] - centres[:, 0]) / TIMESTEP)
+                go = cand[(np.linalg.norm(gap, axis=1) > near) & (opening > 0)]
+                left[go] = restart[go]
+                left_state[go] = full_state[go]
+                ball_state[go] = full_state[go][:, ball_cols]
+                phase[go] = 1
+                frontier[go] = restart[go]
         outcomes = label_outcomes(
             *(contact[c] for c in range(5)),
             arm,
@@ -480,6 +509,41 @@ class BatchSimulator:
             invalid=bad | flags,
         )
         return outcomes, used
+
+    @staticmethod
+    def _check_flights(ids, seg, left, frontier, position, blade, base, reach, near, horizon, back):
+        """Send ball-alone episodes back to the full scene if the ball came near the blade.
+
+        Rows ``seg`` … frontier of the episodes ``ids`` (the last segment) are checked; an
+        episode sent back goes on from the state where it left the full scene (its later rows
+        cleared) and may not fly alone again before it has passed the close row.
+        """
+        phase, restart, full_state, left_state, hold, contact, arm, distance = back
+        lo, hi = seg, frontier[ids]
+        span = int(np.max(hi - lo)) if ids.size else 0
+        if span <= 0:
+            return
+        steps = lo[:, None] + np.arange(span)[None, :]
+        inside = steps < hi[:, None]
+        at = np.minimum(steps, horizon - 1)
+        p = position[ids[:, None], at]  # (a, span, 3)
+        inside &= np.linalg.norm(p - base, axis=2) <= reach
+        rows = np.flatnonzero(inside.any(axis=1))
+        if not rows.size:
+            return
+        centres = blade(ids[rows], at[rows])
+        close = (np.linalg.norm(p[rows] - centres, axis=2) <= near) & inside[rows]
+        hit = close.any(axis=1)
+        for k in np.flatnonzero(hit):
+            i = ids[rows[k]]
+            first = int(at[rows[k], np.argmax(close[k])])
+            phase[i], restart[i], frontier[i] = 0, left[i], left[i]
+            full_state[i] = left_state[i]
+            hold[i] = first + 1
+            contact[:, i, left[i] :] = False
+            arm[i, left[i] :] = False
+            distance[i, left[i] :] = np.inf
+            position[i, left[i] :] = 0.0
 
 
 def simulate_reference(

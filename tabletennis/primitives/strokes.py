@@ -266,11 +266,38 @@ def build_controls(
 CLEARANCE_SAMPLE = 0.002
 
 
+def follow_through(plan: StrokePlan) -> np.ndarray:
+    """(N, P, 7) polynomial coefficients of each planned follow-through and return.
+
+    The joint path at ``tr = clip(t - start_time - duration, 0, return_time)`` s after the
+    planned hit is ``polyval(coefficients, tr)`` (``dmp.polyval``); infeasible strokes hold
+    home (a constant).
+    """
+    n = plan.q_hit.shape[0]
+    dmp = StrikingDMP()
+    out = None
+    for rt in np.unique(plan.return_time):
+        rows = np.flatnonzero(plan.return_time == rt)
+        _, c2 = dmp.coefficients(
+            HOME_QPOS, plan.q_hit[rows], plan.qd_hit[rows], plan.duration[rows], HOME_QPOS,
+            float(rt),
+        )  # fmt: skip
+        if out is None:
+            out = np.zeros((n,) + c2.shape[1:])
+        out[rows] = c2
+    if out is None:
+        out = np.zeros((n, 6, N_JOINTS))
+    out[~plan.feasible] = 0.0
+    out[~plan.feasible, 0] = HOME_QPOS
+    return out
+
+
 def clear_from_step(
     plan: StrokePlan,
     boxes: np.ndarray,
     margin: float,
     horizon: float = DEFAULT_HORIZON,
+    follow: np.ndarray | None = None,
 ) -> np.ndarray:
     """(N,) a physics step from which each planned arm path stays ``margin`` clear.
 
@@ -280,14 +307,15 @@ def clear_from_step(
     ``arm.obstacle_boxes``) and the floor bounded from below (``arm.clearance``). The result is
     the step after the last sample closer than ``margin``, and never before the planned hit (0
     for infeasible strokes, which hold home, when home is clear). ``margin`` must cover the
-    servos' tracking error and the motion between two samples.
+    servos' tracking error and the motion between two samples. ``follow``: the plan's
+    ``follow_through`` if already computed.
     """
     n = plan.q_hit.shape[0]
+    coefficients = follow_through(plan) if follow is None else follow
     steps = int(round(horizon / TIMESTEP))
     if clearance(np.asarray(HOME_QPOS), boxes) <= margin:
         return np.full(n, steps, dtype=np.int64)
     out = np.zeros(n, dtype=np.int64)
-    dmp = StrikingDMP()
     every = CLEARANCE_SAMPLE
     hit = plan.start_time + plan.duration
     for lo in range(0, n, _CHUNK):
@@ -296,10 +324,7 @@ def clear_from_step(
             rows = lo + np.flatnonzero(plan.feasible[sl] & (plan.return_time[sl] == rt))
             if not rows.size:
                 continue
-            _, c2 = dmp.coefficients(
-                HOME_QPOS, plan.q_hit[rows], plan.qd_hit[rows], plan.duration[rows], HOME_QPOS,
-                float(rt),
-            )  # fmt: skip
+            c2 = coefficients[rows]
             count = int(np.ceil(rt / every)) + 1
             tr = np.minimum(np.arange(count) * every, rt)
             q = polyval(c2, np.broadcast_to(tr, (rows.size, count)))
