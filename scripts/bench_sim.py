@@ -13,7 +13,12 @@ threads is built, so the one-core run really has one):
 - the pipeline: ``tabletennis.evaluation.play_policy`` with the distance prior on the local
   backend (launch with its ball-only hitting-plane prediction, features, gating, stroke planning
   with generalisation, controls, batched simulation, labelling) in episodes and arm-scene steps
-  per second;
+  per second, in both simulation modes side by side: the decisive one (the default: the full
+  scene only from the stroke's start until the ball is out of the arm's way, then the ball alone
+  until the label is final) and ``full_horizon`` (every episode's whole horizon in the full
+  scene, the reference); the limit stays the raw rollout of the zero-control full-horizon
+  episode, so ``pipeline_over_limit`` can exceed 1;
+- the physics steps per episode of each mode (full scene, ball scene);
 - the ratios pipeline / limit and all cores / one core, the CPU time of each pipeline stage per
   episode (one core), the ratio the pipeline would reach if all its Python were free (the limit
   against the launch's and the stroke's physics: ``physics_bound_over_limit``), and the peak
@@ -41,7 +46,7 @@ import numpy as np
 from mujoco import rollout
 
 from tabletennis.backends import LocalBackend
-from tabletennis.episodes import controls_from_plan, plan_strokes
+from tabletennis.episodes import controls_from_plan, plan_strokes, simulate_episodes, stroke_window
 from tabletennis.evaluation import BallSource, play_policy
 from tabletennis.physics import scene
 from tabletennis.physics.balls import initial_ball_states
@@ -97,7 +102,9 @@ def raw_rollout(rig: Rig, init: np.ndarray, ctrl: np.ndarray | None) -> dict:
     return {"wall": steps / wall, "cpu": steps / cpu}
 
 
-def pipeline(rig: Rig, policy, library, episodes: int, batch_size: int, seed: int) -> dict:
+def pipeline(
+    rig: Rig, policy, library, episodes: int, batch_size: int, seed: int, full_horizon: bool
+) -> dict:
     """``play_policy`` on the rig's local backend: episodes per wall and per CPU second."""
     t0, c0 = time.perf_counter(), time.process_time()
     played = play_policy(
@@ -108,6 +115,7 @@ def pipeline(rig: Rig, policy, library, episodes: int, batch_size: int, seed: in
         seed_key=[seed],
         batch_size=batch_size,
         backend=rig.backend,
+        full_horizon=full_horizon,
     )
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     return {"wall": episodes / wall, "cpu": episodes / cpu, "success": float(played.reward.mean())}
@@ -129,7 +137,7 @@ def stages(policy, library, episodes: int, seed: int, model) -> tuple[dict, np.n
         cost[name] = (time.process_time() - c0) / episodes
         return out
 
-    balls = timed("launch", lambda: source.draw(0, episodes, rng))
+    balls = timed("launch", lambda: source.draw(0, episodes, rng)).balls
     stimulus = timed("predict", lambda: predict_hitting_plane(balls))
     phi = timed("features", lambda: policy.phi(stimulus))
     indices = timed("gating", lambda: policy.sample(stimulus, rng))
@@ -137,6 +145,16 @@ def stages(policy, library, episodes: int, seed: int, model) -> tuple[dict, np.n
     ctrl = timed("controls", lambda: controls_from_plan(plan))
     init = timed("initial_states", lambda: initial_ball_states(model, balls))
     del phi
+    with BatchSimulator(model, nthread=1) as sim:
+        invalid = stimulus.valid & ~plan.feasible
+        timed("stroke_window", lambda: stroke_window(plan, stimulus, sim, invalid))
+        decisive = timed(
+            "decisive_simulation",
+            lambda: simulate_episodes(library, balls, indices, stimulus=stimulus, simulator=sim),
+        )
+    # (the decisive simulation plans its strokes, controls and window again: its cost here is
+    # the whole stroke side of an episode, not only its physics)
+    cost["decisive_steps_per_episode"] = [s / episodes for s in decisive.steps]
     return cost, ctrl, (balls, init, plan)
 
 
@@ -179,7 +197,18 @@ def main() -> None:
     runs: dict[str, dict[str, list[float]]] = {
         m: {
             k: []
-            for k in ("zero", "zero_cpu", "same", "same_cpu", "sim", "sim_cpu", "pipe", "pipe_cpu")
+            for k in (
+                "zero",
+                "zero_cpu",
+                "same",
+                "same_cpu",
+                "sim",
+                "sim_cpu",
+                "pipe",
+                "pipe_cpu",
+                "full_pipe",
+                "full_pipe_cpu",
+            )  # fmt: skip
         }
         for m in modes
     }
@@ -199,7 +228,12 @@ def main() -> None:
                 label_sensordata(layout, rig.sensordata, invalid=invalid)
                 label_cost.append((time.process_time() - c0) / args.episodes)
             sim = simulator_rate(rig, balls, ctrl, invalid)
-            pipe = pipeline(rig, policy, library, args.episodes, args.batch_size, args.seed)
+            full_pipe = pipeline(
+                rig, policy, library, args.episodes, args.batch_size, args.seed, True
+            )
+            pipe = pipeline(rig, policy, library, args.episodes, args.batch_size, args.seed, False)
+            if pipe["success"] != full_pipe["success"]:
+                print(f"note: success {pipe['success']} != full horizon {full_pipe['success']}")
             r = runs[mode]
             r["zero"].append(zero["wall"])
             r["zero_cpu"].append(zero["cpu"])
@@ -209,10 +243,15 @@ def main() -> None:
             r["sim_cpu"].append(sim["cpu"] * EPISODE_STEPS)
             r["pipe"].append(pipe["wall"] * EPISODE_STEPS)
             r["pipe_cpu"].append(pipe["cpu"] * EPISODE_STEPS)
+            r["full_pipe"].append(full_pipe["wall"] * EPISODE_STEPS)
+            r["full_pipe_cpu"].append(full_pipe["cpu"] * EPISODE_STEPS)
     for rig in rigs.values():
         rig.close()
     pin(all_cores)
 
+    decisive_steps = stage_cost.pop("decisive_steps_per_episode")
+    decisive_cost = stage_cost.pop("decisive_simulation")
+    window_cost = stage_cost.pop("stroke_window")
     stage_cost["simulation"] = EPISODE_STEPS / max(runs["1_core"]["same_cpu"])
     stage_cost["labels"] = min(label_cost)
     total = sum(stage_cost.values())
@@ -223,10 +262,17 @@ def main() -> None:
         "repeats": args.repeats,
         "cores": len(all_cores),
         "success_rate": pipe["success"],
+        "full_horizon_success_rate": full_pipe["success"],
+        "physics_steps_per_episode": {
+            "full_horizon": {"full_scene": EPISODE_STEPS, "ball_scene": 0},
+            "decisive": {"full_scene": decisive_steps[0], "ball_scene": decisive_steps[1]},
+        },
     }
     for mode in modes:
         r = runs[mode]
-        limit, same, pipe_steps = (max(r[k]) for k in ("zero", "same", "pipe"))
+        limit, same, pipe_steps, full_steps = (
+            max(r[k]) for k in ("zero", "same", "pipe", "full_pipe")
+        )
         results[mode] = {
             "threads": len(modes[mode]),
             "limit_steps_per_second": summary(r["zero"]),
@@ -234,6 +280,12 @@ def main() -> None:
             "simulator_steps_per_second": summary(r["sim"]),
             "pipeline_steps_per_second": summary(r["pipe"]),
             "pipeline_episodes_per_second": pipe_steps / EPISODE_STEPS,
+            "full_horizon_pipeline_episodes_per_second": full_steps / EPISODE_STEPS,
+            "pipeline_speedup_over_full_horizon": pipe_steps / full_steps,
+            "pipeline_speedup_over_full_horizon_cpu": max(r["pipe_cpu"]) / max(r["full_pipe_cpu"]),
+            "pipeline_speedup_over_full_horizon_median": statistics.median(r["pipe"])
+            / statistics.median(r["full_pipe"]),
+            "full_horizon_pipeline_over_limit": full_steps / limit,
             "limit_episodes_per_second": limit / EPISODE_STEPS,
             "pipeline_over_limit": pipe_steps / limit,
             "pipeline_over_same_controls": pipe_steps / same,
@@ -263,6 +315,11 @@ def main() -> None:
     )
     results["stage_cpu_ms_per_episode"] = {k: 1e3 * v for k, v in stage_cost.items()}
     results["stage_fraction"] = {k: v / total for k, v in stage_cost.items()}
+    # the decisive pipeline: the launch and the policy as above, the stroke side as measured
+    results["decisive_stage_cpu_ms_per_episode"] = {
+        "stroke_window": 1e3 * window_cost,
+        "plan_controls_window_simulation_labels": 1e3 * decisive_cost,
+    }
     results["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     results["load_average_1min"] = os.getloadavg()[0]
     if args.json:
@@ -282,7 +339,11 @@ def main() -> None:
             f"{r['pipeline_steps_per_second']['best']:,.0f} steps/s = "
             f"{r['pipeline_episodes_per_second']:.1f} episodes/s; pipeline/limit "
             f"{r['pipeline_over_limit']:.3f} (CPU {r['pipeline_over_limit_cpu']:.3f}), "
-            f"pipeline/same controls {r['pipeline_over_same_controls']:.3f}"
+            f"pipeline/same controls {r['pipeline_over_same_controls']:.3f}; full-horizon "
+            f"pipeline {r['full_horizon_pipeline_episodes_per_second']:.1f} episodes/s "
+            f"(pipeline/limit {r['full_horizon_pipeline_over_limit']:.3f}); decisive/full "
+            f"x{r['pipeline_speedup_over_full_horizon']:.2f} "
+            f"(CPU x{r['pipeline_speedup_over_full_horizon_cpu']:.2f})"
         )
     if "speedup_limit" in results:
         print(

@@ -65,8 +65,10 @@ class SimulationResult:
     steps: tuple[int, int] = (0, 0)
 
 
-#: Steps of the first segment of a decisive run and of each later one (``run_decisive``).
-DECISIVE_SEGMENTS = (256, 64)
+#: Steps of each later segment of a decisive run in the full scene and in the ball scene
+#: (``run_decisive``; the first full-scene segment reaches the chunk's earliest clear arm, the
+#: first ball-scene one is ``4 *`` its later ones).
+DECISIVE_SEGMENTS = (32, 64)
 #: The ball flies alone only while its centre stays this far (m) beyond the planned blade's
 #: bounding sphere and its own radius: 6x the servos' largest tracking error measured (3 mm)
 #: plus the blade's motion in a step.
@@ -414,8 +416,11 @@ class BatchSimulator:
         left = np.zeros(m, dtype=np.int64)  # where each ball-alone flight left the full scene
         left_state = np.zeros_like(full_state)
         hold = np.zeros(m, dtype=np.int64)  # no flying alone before this step
-        first_len, seg_len = DECISIVE_SEGMENTS
-        grow = {0: first_len, 1: first_len}
+        seg_len = dict(enumerate(DECISIVE_SEGMENTS))
+        # no episode can leave the full scene before its arm is clear: run to the earliest
+        todo = phase == 0
+        first = int(np.min(arm_clear[todo] - begin[todo])) if todo.any() else 0
+        grow = {0: max(first, seg_len[0]), 1: 4 * seg_len[1]}
         used = np.zeros(2, dtype=np.int64)
         ball_names = ("ball_own", "ball_opponent", "ball_net", "ball_floor")
         while (phase < 2).any():
@@ -425,7 +430,7 @@ class BatchSimulator:
                     continue
                 r = restart[ids]
                 length = int(min(np.max(frontier[ids] - r) + grow[ph], np.max(horizon - r)))
-                grow[ph] = seg_len
+                grow[ph] = seg_len[ph]
                 if ph == 0:
                     cols = np.minimum(r[:, None] + np.arange(length)[None, :], horizon - 1)
                     states, sensors = self._runner.rollout(
