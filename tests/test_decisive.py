@@ -35,9 +35,7 @@ def case():
     """32 default serves with uniformly chosen primitives, played in both modes."""
     library = default_library()
     incoming = launch("default", 32, 11)
-    chosen = initial_policy("uniform", library).sample(
-        incoming.stimulus, np.random.default_rng(5)
-    )
+    chosen = initial_policy("uniform", library).sample(incoming.stimulus, np.random.default_rng(5))
     with BatchSimulator(nthread=2) as sim:
         runs = {
             mode: simulate_episodes(
@@ -103,7 +101,9 @@ def test_ball_flies_the_same_in_the_ball_scene_as_beside_the_resting_arm(case):
     steps = 600
     hold = np.broadcast_to(scene.home_ctrl(full), (8, steps, full.nu)).copy()
     sf, _ = rollout.rollout(full, mujoco.MjData(full), initial_ball_states(full, balls), hold)
-    sb, _ = rollout.rollout(ball, mujoco.MjData(ball), initial_ball_states(ball, balls), nstep=steps)
+    sb, _ = rollout.rollout(
+        ball, mujoco.MjData(ball), initial_ball_states(ball, balls), nstep=steps
+    )
     qf, vf = scene.ball_state_indices(full)
     qb, vb = scene.ball_state_indices(ball)
     assert np.abs(sf[..., qf] - sb[..., qb]).max() < 1e-9
