@@ -131,6 +131,10 @@ class EpisodeOutcomes:
 
 def _onsets(contact: np.ndarray, gap: int) -> np.ndarray:
     """Where a touch starts: in contact now and not during the previous ``gap`` steps."""
+    if gap == 1:  # not in contact the step before (no running sums needed)
+        on = contact.copy()
+        on[:, 1:] &= ~contact[:, :-1]
+        return on
     c = contact.astype(np.int32)
     n, t = c.shape
     csum = np.zeros((n, t + 1), dtype=np.int32)
