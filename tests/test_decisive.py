@@ -136,3 +136,35 @@ def test_arm_kinematics_and_clearance_bound():
         brute = np.minimum(brute, np.min(np.linalg.norm(outside, axis=-1) - radii, axis=-1))
     assert np.all(gap <= brute + 1e-12)  # a lower bound of the spheres' gap
     assert clearance(np.asarray(HOME_QPOS), boxes) > 0.1  # home is well clear
+
+
+def test_a_ball_flying_alone_that_comes_near_the_blade_goes_back_to_the_full_scene():
+    from tabletennis.physics.arm import arm_base_position, arm_reach
+
+    horizon, m = 60, 2
+    base = arm_base_position()
+    blade_at = base + np.array([-0.8, 0.0, -0.2])  # a planned blade that does not move
+    position = np.zeros((m, horizon, 3))
+    position[:] = base + np.array([-3.0, 0.0, 0.0])  # far out of reach
+    position[0, 30:40] = blade_at + np.array([0.05, 0.0, 0.0])  # episode 0 passes the blade
+    phase = np.array([1, 1])
+    restart = np.array([45, 45])
+    frontier = np.array([50, 50])
+    left = np.array([10, 12])
+    full_state = np.zeros((m, 4))
+    left_state = np.arange(8.0).reshape(m, 4)
+    hold = np.zeros(m, dtype=np.int64)
+    contact = np.ones((5, m, horizon), dtype=bool)
+    arm = np.ones((m, horizon), dtype=bool)
+    distance = np.zeros((m, horizon))
+    BatchSimulator._check_flights(
+        np.arange(m), np.array([20, 20]), left, frontier, position,
+        lambda rows, at: np.broadcast_to(blade_at, at.shape + (3,)),
+        base, arm_reach() + 0.04, 0.115, horizon,
+        back=(phase, restart, full_state, left_state, hold, contact, arm, distance),
+    )  # fmt: skip
+    assert phase.tolist() == [0, 1]  # back to the full scene; the other flies on
+    assert restart[0] == frontier[0] == 10 and hold[0] == 31
+    np.testing.assert_array_equal(full_state[0], left_state[0])
+    assert not contact[:, 0, 10:].any() and contact[:, 0, :10].all() and contact[:, 1].all()
+    assert not arm[0, 10:].any() and np.isinf(distance[0, 10:]).all()
