@@ -25,7 +25,8 @@ HITTING_REGION_Z = (0.85, 1.3)  # m
 
 # Timing of an episode (s after launch). Serves reach the hitting plane 0.3-1.0 s after launch
 # (launcher.MAX_ARRIVAL_TIME) and a return lands on the opponent's half about 0.5-0.6 s after the
-# hit, so 1.6 s holds a serve, a hit and the return flight; every episode costs this many steps.
+# hit, so 1.6 s holds a serve, a hit and the return flight (the full-horizon reference simulates
+# all of it; the default decisive simulation only the steps that decide the outcome).
 MAX_ARRIVAL_TIME = 1.0
 EPISODE_HORIZON = 1.6
 EPISODE_STEPS = round(EPISODE_HORIZON / TIMESTEP)

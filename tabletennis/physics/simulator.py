@@ -12,8 +12,15 @@ simulation blew up (MuJoCo resets the state, the clock sensor jumps) or went non
 MuJoCo's warnings about it are caught (``capture_mujoco_warnings``) and returned with the result,
 not printed to stderr nor appended to ``MUJOCO_LOG.TXT`` in the working directory.
 
+``run`` simulates every episode's whole horizon in the full scene (the reference, and what
+recordings need). ``run_decisive`` gives the same labels (scripts/check_decisive.py measures it)
+from only the steps that decide them: the full scene from the stroke's start (the ball's state
+there from the prediction's kept ball-only flight) until the arm can no longer touch the ball
+or the table, then the ball alone in ``ball_scene`` until the label is final; an episode stops
+as soon as it is.
+
 ``simulate_reference`` runs the same episodes one step at a time with plain ``mj_step``; it
-gives identical outcomes (tests/test_simulator.py checks it).
+gives identical outcomes to ``run`` (tests/test_simulator.py checks it).
 """
 
 from __future__ import annotations
