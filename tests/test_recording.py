@@ -385,12 +385,18 @@ def test_record_episodes_matches_an_independent_simulation(pipeline, tmp_path):
     summary = record_episodes(
         tmp_path / "e2e.rrd", library, balls, indices=indices, simulator=simulator, state_stride=5
     )
-    # The same episodes played as evaluation plays them, independently of the recording.
-    played = play_episodes(library, balls, indices, simulator=simulator)
+    # The same episodes played as evaluation plays them, independently of the recording: bit for
+    # bit on the full horizon (what a recording simulates), the same labels and landings within
+    # 1e-9 m with the decisive simulation (the ball flies its last part in the ball-only scene).
+    played = play_episodes(library, balls, indices, simulator=simulator, full_horizon=True)
     np.testing.assert_array_equal(summary.label_codes, played.label)
     np.testing.assert_array_equal(summary.hit_times, played.hit_time)
     np.testing.assert_array_equal(summary.landing_points, played.landing_point)
     assert np.any(played.label == 0)  # some real returns among them
+    decisive = play_episodes(library, balls, indices, simulator=simulator)
+    np.testing.assert_array_equal(summary.label_codes, decisive.label)
+    np.testing.assert_array_equal(summary.hit_times, decisive.hit_time)
+    np.testing.assert_allclose(summary.landing_points, decisive.landing_point, atol=1e-9)
     # And simulated keeping the states: the file holds exactly the simulated ball positions.
     stimulus = predict_hitting_plane(balls)
     controls = build_controls(library, indices, stimulus, generalize=True)
