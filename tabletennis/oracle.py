@@ -76,6 +76,7 @@ def oracle(
     backend: Backend | None = None,
     batch_size: int = 256,
     physics: str = DEFAULT_PROFILE,
+    full_horizon: bool = False,
     progress: Progress | None = None,
 ) -> OracleResult:
     """Try every primitive of the library against every ball (the ceiling of selection).
@@ -89,6 +90,7 @@ def oracle(
             afterwards); the outcomes are the same on every backend.
         batch_size: Episodes per batch.
         physics: The physics profile (prediction, aiming and simulation).
+        full_horizon: Simulate every episode's whole horizon (the reference).
         progress: Optional callback ``progress(done, total, info)`` over the N * K episodes.
     """
     start = time.perf_counter()
@@ -109,6 +111,7 @@ def oracle(
             generalize=generalize,
             batch_size=batch_size,
             physics=physics,
+            full_horizon=full_horizon,
             progress=progress,
         )
     finally:

@@ -234,7 +234,7 @@ def add_policy_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def add_library_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add ``--library FILE``, ``--no-generalize`` and ``--physics NAME``."""
+    """Add ``--library FILE``, ``--no-generalize``, ``--full-horizon`` and ``--physics NAME``."""
     parser.add_argument(
         "--library",
         type=Path,
@@ -246,6 +246,13 @@ def add_library_arguments(parser: argparse.ArgumentParser) -> None:
         "--no-generalize",
         action="store_true",
         help="play the primitives as stored, without adapting them to the ball",
+    )
+    parser.add_argument(
+        "--full-horizon",
+        action="store_true",
+        help="simulate every episode's whole horizon in the full scene (the reference; slower) "
+        "instead of only the steps that decide its outcome (recordings always keep whole "
+        "episodes)",
     )
 
 

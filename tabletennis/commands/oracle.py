@@ -60,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
             generalize=not args.no_generalize,
             backend=backend,
             physics=source.physics,
+            full_horizon=args.full_horizon,
             progress=bar,
         )
     finally:

@@ -137,7 +137,9 @@ def rally_pool(path: str, physics: str = DEFAULT_PROFILE) -> BallStates:
     if keep is None or keep.shape != (len(balls),) or keep.dtype != bool:
         keep = np.zeros(len(balls), dtype=bool)
         towards = balls.velocity[:, 0] > 0  # balls flying away from the robot never arrive
-        stimulus = predict_hitting_plane(balls.subset(towards), physics=profile.name)
+        stimulus = predict_hitting_plane(
+            balls.subset(towards), physics=profile.name, keep_flight=False
+        )
         keep[towards] = stimulus.valid & (stimulus.time <= MAX_ARRIVAL_TIME)
         try:
             buffer = io.BytesIO()
