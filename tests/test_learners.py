@@ -76,8 +76,10 @@ class RecordingBackend(FakeBackend):
         super().__init__()
         self.played = []
 
-    def play_batches(self, library, batches, *, generalize=True, progress=None):
-        out = super().play_batches(library, batches, generalize=generalize)
+    def play_batches(self, library, batches, *, generalize=True, full_horizon=False, progress=None):
+        out = super().play_batches(
+            library, batches, generalize=generalize, full_horizon=full_horizon
+        )
         self.played += [
             (b.stimulus, b.indices, o.reward) for b, o in zip(batches, out, strict=True)
         ]
