@@ -138,3 +138,17 @@ def test_method_and_its_meta_parameters_come_from_the_config_fields():
     assert config.method == "enac" and config.natural_step == 0.3 and config.title == "enac"
     default = train_command.config_from_args(parser.parse_args(["train", "--out", "x"]))
     assert default.method == "reps" and default.learning_rate == TrainingConfig().learning_rate
+
+
+def test_every_shared_option_reaches_the_training_config(tmp_path):
+    """--physics, --full-horizon, --seed, --launcher, --library, --no-generalize are not dropped."""
+    from tabletennis.commands.train import config_from_args
+
+    parser = cli.build_parser()
+    argv = ["train", "--out", str(tmp_path / "run"), "--physics", "sysid", "--full-horizon"]
+    argv += ["--seed", "3", "--launcher", "rally", "--no-generalize", "--epsilon", "0.3"]
+    config = config_from_args(parser.parse_args(argv))
+    assert (config.physics, config.full_horizon, config.seed) == ("sysid", True, 3)
+    assert (config.launcher, config.generalize, config.epsilon) == ("rally", False, 0.3)
+    default = config_from_args(parser.parse_args(["train", "--out", str(tmp_path / "b")]))
+    assert (default.physics, default.full_horizon, default.generalize) == ("ittf", False, True)

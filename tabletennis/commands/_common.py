@@ -195,7 +195,7 @@ def add_physics_argument(parser: argparse.ArgumentParser) -> None:
         metavar="NAME",
         help="physics profile of the ball's air and table contact: "
         + "; ".join(f"{name}: {p.description}" for name, p in PROFILES.items())
-        + " (default: %(default)s)",
+        + f" (default: {DEFAULT_PROFILE})",
     )
 
 

@@ -48,12 +48,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_ball_source_arguments(parser)
     add_threads_argument(parser)
     add_backend_arguments(parser)
-    parser.set_defaults(seed=None, launcher=None, no_generalize=None)
+    parser.set_defaults(seed=None, launcher=None, no_generalize=None, physics=None)
 
 
 def given_options(args: argparse.Namespace) -> dict:
     """The ``TrainingConfig`` fields that the command line gave explicitly."""
     given = config_kwargs(TrainingConfig, args)
+    if args.physics is not None:
+        given["physics"] = args.physics
+    if args.full_horizon:
+        given["full_horizon"] = True
     if args.seed is not None:
         given["seed"] = args.seed
     if args.launcher is not None:
