@@ -31,7 +31,7 @@ Importing this module registers three ids (``gymnasium.make`` / ``gymnasium.make
     observation is a ``Dict`` of the joint positions and velocities and the ball's position and
     velocity (world frame). Reward 1 on the step at which the ball is returned; the episode
     terminates once its outcome is decided (the batched simulator's rules) or at
-    ``EPISODE_HORIZON`` (1.6 s: 160 steps).
+    ``EPISODE_HORIZON`` (2.0 s: 200 steps).
 
 Both environments take ``render_mode="rgb_array"`` (frames from
 ``tabletennis.io.rendering.OffscreenRenderer``, EGL headless) and pass

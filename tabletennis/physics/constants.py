@@ -27,9 +27,11 @@ HITTING_REGION_Y = (-0.7, 0.7)  # m
 HITTING_REGION_Z = (0.85, 1.3)  # m
 
 # Timing of an episode (s after launch). Serves reach the hitting plane 0.3-1.0 s after launch
-# (launcher.MAX_ARRIVAL_TIME) and a return lands on the opponent's half about 0.5-0.6 s after the
-# hit, so 1.6 s holds a serve, a hit and the return flight (the full-horizon reference simulates
-# all of it; the default decisive simulation only the steps that decide the outcome).
+# (launcher.MAX_ARRIVAL_TIME) and a return lands on the opponent's half 0.55-0.75 s after the
+# hit (the stroke planner slows the return down when a faster one breaks a joint limit), so
+# 2.0 s holds a serve, a hit and the return flight with 0.25 s to spare (the full-horizon
+# reference simulates all of it; the default decisive simulation only the steps that decide the
+# outcome). 1.6 s, the horizon before the real-ball work, timed out late real balls.
 MAX_ARRIVAL_TIME = 1.0
-EPISODE_HORIZON = 1.6
+EPISODE_HORIZON = 2.0
 EPISODE_STEPS = round(EPISODE_HORIZON / TIMESTEP)

@@ -5,7 +5,7 @@ ball set to its launch state at t = 0, and runs ``T`` physics steps with the act
 ``controls[i, t]`` applied at step t. ``mujoco.rollout`` runs the episodes of a chunk on a
 persistent pool of threads, each with its own ``MjData``; outputs go to buffers reused from
 chunk to chunk, so memory is bounded by ``chunk_size`` whatever the number of episodes
-(``chunk_size * T * (nstate + nsensordata) * 8`` bytes, about 90 MB for 256 episodes of 1.6 s).
+(``chunk_size * T * (nstate + nsensordata) * 8`` bytes, about 110 MB for 256 episodes of 2.0 s).
 Outcomes come from the contact sensors (``tabletennis.physics.outcomes``); an episode whose
 simulation blew up (MuJoCo resets the state, the clock sensor jumps) or went non-finite is
 ``INVALID``.

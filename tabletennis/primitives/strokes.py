@@ -40,6 +40,12 @@ from tabletennis.primitives.library import CONTACT_OFFSET, JOINT_MARGIN, Primiti
 GENERALIZATION_RADIUS = (0.16, 0.10)
 #: Episode length (s) after launch.
 DEFAULT_HORIZON = EPISODE_HORIZON
+#: Flight times (s) of the return added to the library's own, tried in order while a
+#: generalised stroke breaks a joint or speed limit: a slower, higher return needs a slower hit.
+RETURN_FLIGHT_OFFSETS = (0.0, 0.1, 0.2)
+#: Movement durations (s) up to the hit, tried from the primitive's own upwards while its stroke
+#: breaks a limit (a longer approach is slower); never longer than the ball's arrival.
+STROKE_DURATIONS = (0.45, 0.5, 0.6, 0.7, 0.8)
 _CHUNK = 128  # episodes per block when building controls (bounds the memory of temporaries)
 
 
@@ -85,13 +91,15 @@ def generalize_strokes(
     radius: tuple[float, float] = GENERALIZATION_RADIUS,
     iterations: int = 25,
     aiming: AimingModel = LEGACY_AIMING,
+    flight_time: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Adapt primitives to predicted balls: new ``q_hit``, ``qd_hit`` and IK success (N,).
 
     The hitting point moves to the predicted ball position clipped to the box of half-widths
     ``radius`` (y, z) around the primitive's own hitting point; the mirror law is re-solved
     there for the predicted incoming velocity (with ``aiming``, the physics profile's aiming
-    model); IK starts from the primitive's ``q_hit``.
+    model) and a return of ``flight_time`` s (default: the library's); IK starts from the
+    primitive's ``q_hit``.
     """
     indices = np.asarray(indices, dtype=int)
     hp = library.hitting_points[indices]
@@ -100,8 +108,9 @@ def generalize_strokes(
     delta[:, 1] = np.clip(delta[:, 1], -radius[0], radius[0])
     delta[:, 2] = np.clip(delta[:, 2], -radius[1], radius[1])
     point = hp + delta
-    flight_time = np.array([float(library.config.get("flight_time", 0.55))])
-    aim = aim_return(point, velocity, default_target(point), flight_time[0], model=aiming)
+    if flight_time is None:
+        flight_time = library_flight_time(library)
+    aim = aim_return(point, velocity, default_target(point), flight_time, model=aiming)
     backhand = np.array([library[i].stroke == "backhand" for i in indices])
     face = np.where(backhand[:, None], -aim.normal, aim.normal)
     centre = point - CONTACT_OFFSET * aim.normal
@@ -133,21 +142,50 @@ def plan_strokes(
     if n and (indices.min() < 0 or indices.max() >= len(library)):
         raise ValueError(f"primitive index out of range for a library of {len(library)}")
     valid = np.asarray(stimulus.valid, dtype=bool).copy()
-    if generalize:
-        q_hit, qd_hit, ok = generalize_strokes(
-            library, indices, stimulus.position, stimulus.velocity, aiming=aiming
-        )
-        valid &= ok
-    else:
-        q_hit = library.stacked("q_hit")[indices]
-        qd_hit = library.stacked("qd_hit")[indices]
     nominal = library.stacked("hitting_time")[indices]
     arrival = np.where(valid, np.asarray(stimulus.time, dtype=float), nominal + 1.0)
-    duration = np.clip(np.minimum(nominal, arrival), 0.05, None)
-    start = arrival - duration
     ret = library.stacked("return_time")[indices]
-    feasible = valid & _feasible(q_hit, qd_hit, duration, ret)
+    q_hit = library.stacked("q_hit")[indices].copy()
+    qd_hit = library.stacked("qd_hit")[indices].copy()
+    duration = _duration(nominal, arrival)
+    if not generalize:
+        feasible = valid & _feasible(q_hit, qd_hit, duration, ret)
+        return StrokePlan(q_hit, qd_hit, arrival - duration, duration, ret, feasible)
+    # the first (flight time, duration) that keeps the generalised stroke within the limits
+    feasible = np.zeros(n, dtype=bool)
+    base = library_flight_time(library)
+    for offset in RETURN_FLIGHT_OFFSETS:
+        rows = np.flatnonzero(valid & ~feasible)
+        if not rows.size:
+            break
+        q, qd, ok = generalize_strokes(
+            library, indices[rows], stimulus.position[rows], stimulus.velocity[rows],
+            aiming=aiming, flight_time=base + offset,
+        )  # fmt: skip
+        if offset == 0.0:  # an infeasible stroke keeps its first generalisation
+            q_hit[rows], qd_hit[rows] = q, qd
+        for longest in STROKE_DURATIONS:
+            todo = np.flatnonzero(ok)
+            if not todo.size:
+                break
+            dur = _duration(np.maximum(nominal[rows[todo]], longest), arrival[rows[todo]])
+            good = _feasible(q[todo], qd[todo], dur, ret[rows[todo]])
+            done = rows[todo[good]]
+            q_hit[done], qd_hit[done], duration[done] = q[todo[good]], qd[todo[good]], dur[good]
+            feasible[done] = True
+            ok[todo[good]] = False
+    start = arrival - duration
     return StrokePlan(q_hit, qd_hit, start, duration, ret, feasible)
+
+
+def library_flight_time(library: PrimitiveLibrary) -> float:
+    """The flight time (s) of the returns the library's primitives were aimed for."""
+    return float(library.config.get("flight_time", 0.55))
+
+
+def _duration(nominal: np.ndarray, arrival: np.ndarray) -> np.ndarray:
+    """Movement durations: ``nominal``, compressed when the ball arrives sooner (>= 0.05 s)."""
+    return np.clip(np.minimum(nominal, arrival), 0.05, None)
 
 
 def _feasible(
