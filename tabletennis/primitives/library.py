@@ -131,8 +131,8 @@ class LibraryConfig:
         restarts: Random restarts of inverse kinematics.
     """
 
-    y: tuple[float, ...] = (-0.6, -0.4, -0.2, 0.0, 0.2, 0.4, 0.6)
-    z: tuple[float, ...] = (0.88, 0.98, 1.1, 1.24)
+    y: tuple[float, ...] = (-0.8, -0.6, -0.4, -0.2, 0.0, 0.2, 0.4, 0.6, 0.8)
+    z: tuple[float, ...] = (0.78, 0.88, 0.98, 1.1, 1.24)
     flight_time: float = 0.55
     restarts: int = 12
 

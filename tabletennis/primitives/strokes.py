@@ -26,8 +26,8 @@ from tabletennis.physics.arm import (
     arm_model,
     clearance,
 )
-from tabletennis.physics.balls import Stimulus
-from tabletennis.physics.constants import EPISODE_HORIZON, TIMESTEP
+from tabletennis.physics.balls import FLIGHT_STRIDE, Stimulus
+from tabletennis.physics.constants import EPISODE_HORIZON, HITTING_PLANE_X, TIMESTEP
 from tabletennis.physics.flight import AimingModel
 from tabletennis.physics.profiles import LEGACY_AIMING
 from tabletennis.primitives.aiming import aim_return, default_target
@@ -46,6 +46,9 @@ RETURN_FLIGHT_OFFSETS = (0.0, 0.1, 0.2)
 #: Movement durations (s) up to the hit, tried from the primitive's own upwards while its stroke
 #: breaks a limit (a longer approach is slower); never longer than the ball's arrival.
 STROKE_DURATIONS = (0.45, 0.5, 0.6, 0.7, 0.8)
+#: Earliest x (m) at which a stroke may meet a ball that crosses the hitting plane outside the
+#: primitive's reach: 8 cm behind the table's end (1.37 m), clear of its edge.
+EARLIEST_HIT_X = 1.45
 _CHUNK = 128  # episodes per block when building controls (bounds the memory of temporaries)
 
 
@@ -103,8 +106,7 @@ def generalize_strokes(
     """
     indices = np.asarray(indices, dtype=int)
     hp = library.hitting_points[indices]
-    delta = np.asarray(position, dtype=float) - hp
-    delta[:, 0] = 0.0
+    delta = np.asarray(position, dtype=float) - hp  # x: where the ball is met (hitting_states)
     delta[:, 1] = np.clip(delta[:, 1], -radius[0], radius[0])
     delta[:, 2] = np.clip(delta[:, 2], -radius[1], radius[1])
     point = hp + delta
@@ -126,6 +128,61 @@ def generalize_strokes(
     return q_new, qd_new, ok
 
 
+def hitting_states(
+    library: PrimitiveLibrary,
+    indices: np.ndarray,
+    stimulus: Stimulus,
+    radius: tuple[float, float] = GENERALIZATION_RADIUS,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where, how and when each stroke meets its ball: positions (N, 3), velocities, times (N,).
+
+    The hitting-plane crossing, unless it lies outside the box of half-widths ``radius`` (y, z)
+    around the primitive's hitting point: then the ball's predicted state closest to that box
+    (``stimulus.flight``, every ``FLIGHT_STRIDE`` steps) between its bounce and the crossing,
+    no nearer the table than ``EARLIEST_HIT_X`` — a low or wide ball is met earlier, where it is
+    higher and nearer the middle. Without a kept flight: the crossing.
+    """
+    position = np.array(stimulus.position, dtype=float)
+    velocity = np.array(stimulus.velocity, dtype=float)
+    time = np.array(stimulus.time, dtype=float)
+    flight = stimulus.flight
+    if flight is None or not len(time):
+        return position, velocity, time
+    centre = library.hitting_points[np.asarray(indices, dtype=int)][:, 1:]
+    half = np.asarray(radius, dtype=float)
+
+    def outside(yz: np.ndarray, centre: np.ndarray) -> np.ndarray:  # distance (m) from the box
+        excess = np.maximum(np.abs(yz - centre) - half, 0.0)
+        return np.sqrt(np.sum(excess**2, axis=-1))
+
+    with np.errstate(invalid="ignore"):
+        miss = np.asarray(stimulus.valid, dtype=bool) & (outside(position[:, 1:], centre) > 0.0)
+    rows = np.flatnonzero(miss)
+    if not rows.size:
+        return position, velocity, time
+    states = flight.states[rows]  # (r, J, 13): qpos (7), qvel (6)
+    steps = np.arange(states.shape[1]) * FLIGHT_STRIDE
+    own = flight.contacts[rows, 0]  # (r, S) contacts with the robot's half
+    bounce_end = own.shape[1] - 1 - np.argmax(own[:, ::-1], axis=1)  # the last such step
+    with np.errstate(invalid="ignore"):
+        usable = (
+            (steps[None, :] > bounce_end[:, None])
+            & (steps[None, :] * TIMESTEP < time[rows, None])
+            & (states[..., 0] >= EARLIEST_HIT_X)
+            & (states[..., 0] <= HITTING_PLANE_X)
+            & flight.free[rows]
+        )
+    with np.errstate(invalid="ignore"):
+        distance = np.where(usable, outside(states[..., 1:3], centre[rows, None]), np.inf)
+    best = np.argmin(distance, axis=1)
+    better = distance[np.arange(rows.size), best] < outside(position[rows, 1:], centre[rows]) - 1e-3
+    chosen, j = rows[better], best[better]
+    position[chosen] = states[better, j, :3]
+    velocity[chosen] = states[better, j, 7:10]
+    time[chosen] = steps[j] * TIMESTEP
+    return position, velocity, time
+
+
 def plan_strokes(
     library: PrimitiveLibrary,
     indices: np.ndarray,
@@ -143,7 +200,11 @@ def plan_strokes(
         raise ValueError(f"primitive index out of range for a library of {len(library)}")
     valid = np.asarray(stimulus.valid, dtype=bool).copy()
     nominal = library.stacked("hitting_time")[indices]
-    arrival = np.where(valid, np.asarray(stimulus.time, dtype=float), nominal + 1.0)
+    if generalize:
+        position, velocity, meet = hitting_states(library, indices, stimulus)
+    else:
+        position, velocity, meet = stimulus.position, stimulus.velocity, stimulus.time
+    arrival = np.where(valid, np.asarray(meet, dtype=float), nominal + 1.0)
     ret = library.stacked("return_time")[indices]
     q_hit = library.stacked("q_hit")[indices].copy()
     qd_hit = library.stacked("qd_hit")[indices].copy()
@@ -159,7 +220,7 @@ def plan_strokes(
         if not rows.size:
             break
         q, qd, ok = generalize_strokes(
-            library, indices[rows], stimulus.position[rows], stimulus.velocity[rows],
+            library, indices[rows], position[rows], velocity[rows],
             aiming=aiming, flight_time=base + offset,
         )  # fmt: skip
         if offset == 0.0:  # an infeasible stroke keeps its first generalisation
