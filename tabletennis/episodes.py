@@ -24,6 +24,7 @@ from tabletennis.physics.arm import blade_centre, obstacle_boxes
 from tabletennis.physics.balls import BallStates, Stimulus
 from tabletennis.physics.constants import TIMESTEP
 from tabletennis.physics.outcomes import EpisodeOutcomes, Outcome
+from tabletennis.physics.paddle_contact import aiming_model
 from tabletennis.physics.profiles import get_profile
 from tabletennis.physics.simulator import BatchSimulator, SimulationResult, StrokeWindow
 from tabletennis.policy.gating import GatingPolicy
@@ -119,7 +120,7 @@ def simulate_episodes(
     physics = _physics_of(simulator, physics)
     if stimulus is None:
         stimulus = predict_hitting_plane(balls, physics=physics)
-    aiming = get_profile(physics).aiming
+    aiming = aiming_model(physics)
     plan = plan_strokes(library, indices, stimulus, generalize=generalize, aiming=aiming)
     invalid = np.asarray(stimulus.valid, dtype=bool) & ~plan.feasible
     own = simulator is None

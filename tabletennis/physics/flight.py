@@ -9,8 +9,12 @@ physics profile gives the ones of its MuJoCo ball (``PhysicsProfile.flight``).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from tabletennis.physics.paddle_contact import PaddleResponse
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 
@@ -66,11 +70,15 @@ class AimingModel:
         flight: the returned ball's flight model.
         grip: spin given by the paddle (fraction of rolling; 0: none).
         kept: fraction of the incoming velocity along the blade the ball keeps (1: all).
+        contact: the scene's measured ball-blade response
+            (``tabletennis.physics.paddle_contact``); when given it replaces ``grip`` and
+            ``kept``, and the aiming accounts for the incoming ball's spin too.
     """
 
     flight: FlightModel
     grip: float = 0.0
     kept: float = 1.0
+    contact: PaddleResponse | None = None
 
 
 def fly(

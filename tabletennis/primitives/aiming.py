@@ -72,6 +72,7 @@ def aim_return(
     restitution: float = RESTITUTION,
     model: AimingModel = LEGACY_AIMING,
     iterations: int = 3,
+    spin: np.ndarray | None = None,
 ) -> Aim:
     """The mirror law: paddle normal and velocity that return a ball onto a target.
 
@@ -89,7 +90,9 @@ def aim_return(
         flight_time: Flight time(s) from the hit to the landing (s).
         restitution: Ball-paddle normal restitution e.
         model: What the aiming assumes (a physics profile's ``aiming``).
-        iterations: Fixed-point steps for the spin (one when ``model.grip`` is 0).
+        iterations: Fixed-point steps for the spin (one when ``model.grip`` is 0 and there is
+            no ``model.contact``).
+        spin: Incoming ball spins (N, 3) (rad/s), used with ``model.contact`` (default none).
 
     Returns:
         The :class:`Aim` (normal facing the opponent, i.e. with a negative x component).
@@ -98,6 +101,10 @@ def aim_return(
     v_in = np.broadcast_to(np.asarray(velocity_in, dtype=float), p.shape)
     tgt = default_target(p) if target is None else target
     tf = np.broadcast_to(np.asarray(flight_time, dtype=float), p.shape[:1])
+    if model.contact is not None:
+        w_in = np.zeros_like(p) if spin is None else np.broadcast_to(spin, p.shape)
+        v_out, normal, speed, spin = _contact_aim(p, v_in, w_in, tgt, tf, model, iterations)
+        return _aim(p, v_out, normal, speed, tf, model, spin)
     flight, grip, kept = model.flight, model.grip, model.kept
     spin = None
     for _ in range(iterations if grip else 1):
@@ -110,8 +117,45 @@ def aim_return(
     speed = (np.sum(v_out * normal, axis=1) + restitution * np.sum(v_in * normal, axis=1)) / (
         1.0 + restitution
     )
+    return _aim(p, v_out, normal, speed, tf, model, spin)
+
+
+def _contact_aim(p, v_in, w_in, target, tf, model, iterations):
+    """Normal, speed and the return's velocity and spin under ``model.contact``.
+
+    The blade moves along its normal n at speed s, so the ball's velocity along the blade
+    after the hit, ``a v_t + b r n x w``, does not depend on s: n is the fixed point of
+    ``n ∝ v_out - (a v_t(n) + b r n x w)``; s then gives the normal part, ``v_out·n = s -
+    e (v_in·n - s)``; the outgoing spin changes the return's flight (Magnus), so the target
+    velocity ``v_out`` is shot again with it.
+    """
+    contact = model.contact
+    spin = None
+    v_out = outgoing_velocity(p, target, tf, model.flight)
+    dv = v_out - v_in
+    normal = dv / np.linalg.norm(dv, axis=1, keepdims=True)
+    for _ in range(max(iterations, 3)):
+        for _ in range(4):
+            along = v_in - np.sum(v_in * normal, axis=1, keepdims=True) * normal
+            kept = contact.kept * along + contact.spin_to_velocity * BALL_RADIUS * np.cross(
+                normal, w_in
+            )
+            dv = v_out - kept
+            normal = dv / np.linalg.norm(dv, axis=1, keepdims=True)
+        v_n, out_n = np.sum(v_in * normal, axis=1), np.sum(v_out * normal, axis=1)
+        speed = (out_n + RESTITUTION * v_n) / (1.0 + RESTITUTION)
+        for _ in range(3):  # the restitution depends on the impact speed s - v_in·n
+            e = contact.restitution[0] + contact.restitution[1] * np.abs(speed - v_n)
+            speed = (out_n + e * v_n) / (1.0 + e)
+        _, spin = contact.outgoing(normal, speed[:, None] * normal, v_in, w_in)
+        v_out = outgoing_velocity(p, target, tf, model.flight, spin=spin)
+    return v_out, normal, speed, spin
+
+
+def _aim(p, v_out, normal, speed, tf, model, spin) -> Aim:
+    """The :class:`Aim` of a solved return, with its height over the net."""
     # height at the net: fly to the landing and interpolate where x crosses 0
-    ps, _ = fly(p, v_out, tf, flight, spin=spin)
+    ps, _ = fly(p, v_out, tf, model.flight, spin=spin)
     x = ps[..., 0]
     k = np.argmax(x <= 0.0, axis=1)
     k = np.clip(k, 1, x.shape[1] - 1)

@@ -29,6 +29,7 @@ from tabletennis.io.schema import parse_json, require_array, require_list, requi
 from tabletennis.physics.arm import HOME_QPOS, JOINT_LIMITS, VELOCITY_LIMITS
 from tabletennis.physics.constants import BALL_RADIUS, HITTING_PLANE_X, TIMESTEP
 from tabletennis.physics.flight import AimingModel
+from tabletennis.physics.paddle_contact import aiming_model
 from tabletennis.physics.profiles import (
     DEFAULT_PROFILE,
     LEGACY_AIMING,
@@ -375,7 +376,7 @@ def generate_library(
         velocities = np.asarray(incoming(points), dtype=float)
     # continuation: each stroke's grid is solved from the outside in, every IK seeded with the
     # solution of its outer neighbour at the same height, so the configurations vary smoothly
-    aiming = get_profile(physics).aiming
+    aiming = aiming_model(physics)
     order = sorted(range(len(cands)), key=lambda k: (cands[k][0], -abs(cands[k][1][1])))
     solved: dict[tuple[str, float], np.ndarray] = {}
     results: dict[int, Primitive | str] = {}

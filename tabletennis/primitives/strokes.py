@@ -64,6 +64,7 @@ class StrokePlan:
         return_time: Follow-through and return durations (N,).
         feasible: (N,) whether the stroke respects joint and velocity limits (and the stimulus
             was valid); infeasible episodes hold the home posture.
+        target: (N, 3) where each stroke aims the return to land.
     """
 
     q_hit: np.ndarray
@@ -72,6 +73,7 @@ class StrokePlan:
     duration: np.ndarray
     return_time: np.ndarray
     feasible: np.ndarray
+    target: np.ndarray
 
     def subset(self, idx: np.ndarray | slice) -> StrokePlan:
         """The plan of the episodes ``idx``."""
@@ -95,24 +97,21 @@ def generalize_strokes(
     iterations: int = 25,
     aiming: AimingModel = LEGACY_AIMING,
     flight_time: float | None = None,
+    spin: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Adapt primitives to predicted balls: new ``q_hit``, ``qd_hit`` and IK success (N,).
 
     The hitting point moves to the predicted ball position clipped to the box of half-widths
     ``radius`` (y, z) around the primitive's own hitting point; the mirror law is re-solved
     there for the predicted incoming velocity (with ``aiming``, the physics profile's aiming
-    model) and a return of ``flight_time`` s (default: the library's); IK starts from the
-    primitive's ``q_hit``.
+    model, and the balls' ``spin`` where the model knows the contact) and a return of
+    ``flight_time`` s (default: the library's); IK starts from the primitive's ``q_hit``.
     """
     indices = np.asarray(indices, dtype=int)
-    hp = library.hitting_points[indices]
-    delta = np.asarray(position, dtype=float) - hp  # x: where the ball is met (hitting_states)
-    delta[:, 1] = np.clip(delta[:, 1], -radius[0], radius[0])
-    delta[:, 2] = np.clip(delta[:, 2], -radius[1], radius[1])
-    point = hp + delta
+    point = _generalized_point(library, indices, position, radius)
     if flight_time is None:
         flight_time = library_flight_time(library)
-    aim = aim_return(point, velocity, default_target(point), flight_time, model=aiming)
+    aim = aim_return(point, velocity, default_target(point), flight_time, model=aiming, spin=spin)
     backhand = np.array([library[i].stroke == "backhand" for i in indices])
     face = np.where(backhand[:, None], -aim.normal, aim.normal)
     centre = point - CONTACT_OFFSET * aim.normal
@@ -128,26 +127,47 @@ def generalize_strokes(
     return q_new, qd_new, ok
 
 
+def _generalized_point(
+    library: PrimitiveLibrary,
+    indices: np.ndarray,
+    position: np.ndarray,
+    radius: tuple[float, float] = GENERALIZATION_RADIUS,
+) -> np.ndarray:
+    """Hitting points (N, 3): the balls' positions clipped to each primitive's box in (y, z)."""
+    hp = library.hitting_points[indices]
+    delta = np.asarray(position, dtype=float) - hp  # x: where the ball is met (hitting_states)
+    delta[:, 1] = np.clip(delta[:, 1], -radius[0], radius[0])
+    delta[:, 2] = np.clip(delta[:, 2], -radius[1], radius[1])
+    return hp + delta
+
+
 def hitting_states(
     library: PrimitiveLibrary,
     indices: np.ndarray,
     stimulus: Stimulus,
     radius: tuple[float, float] = GENERALIZATION_RADIUS,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Where, how and when each stroke meets its ball: positions (N, 3), velocities, times (N,).
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Where, how and when each stroke meets its ball: positions, velocities, spins, times.
 
     The hitting-plane crossing, unless it lies outside the box of half-widths ``radius`` (y, z)
     around the primitive's hitting point: then the ball's predicted state closest to that box
     (``stimulus.flight``, every ``FLIGHT_STRIDE`` steps) between its bounce and the crossing,
     no nearer the table than ``EARLIEST_HIT_X`` — a low or wide ball is met earlier, where it is
-    higher and nearer the middle. Without a kept flight: the crossing.
+    higher and nearer the middle. The spin (world frame) is that of the last predicted state
+    before the meeting. Without a kept flight: the crossing, and no spin.
     """
     position = np.array(stimulus.position, dtype=float)
     velocity = np.array(stimulus.velocity, dtype=float)
     time = np.array(stimulus.time, dtype=float)
+    spin = np.zeros_like(position)
     flight = stimulus.flight
     if flight is None or not len(time):
-        return position, velocity, time
+        return position, velocity, spin, time
+    valid = np.asarray(stimulus.valid, dtype=bool)
+    every = FLIGHT_STRIDE * TIMESTEP
+    last = np.clip(np.floor(np.nan_to_num(time) / every + 1e-9).astype(int), 0,
+                   flight.states.shape[1] - 1)  # fmt: skip
+    spin[valid] = _world_spin(flight.states[np.flatnonzero(valid), last[valid]])
     centre = library.hitting_points[np.asarray(indices, dtype=int)][:, 1:]
     half = np.asarray(radius, dtype=float)
 
@@ -159,7 +179,7 @@ def hitting_states(
         miss = np.asarray(stimulus.valid, dtype=bool) & (outside(position[:, 1:], centre) > 0.0)
     rows = np.flatnonzero(miss)
     if not rows.size:
-        return position, velocity, time
+        return position, velocity, spin, time
     states = flight.states[rows]  # (r, J, 13): qpos (7), qvel (6)
     steps = np.arange(states.shape[1]) * FLIGHT_STRIDE
     own = flight.contacts[rows, 0]  # (r, S) contacts with the robot's half
@@ -179,8 +199,17 @@ def hitting_states(
     chosen, j = rows[better], best[better]
     position[chosen] = states[better, j, :3]
     velocity[chosen] = states[better, j, 7:10]
+    spin[chosen] = _world_spin(states[better, j])
     time[chosen] = steps[j] * TIMESTEP
-    return position, velocity, time
+    return position, velocity, spin, time
+
+
+def _world_spin(states: np.ndarray) -> np.ndarray:
+    """World-frame spins (N, 3) of ball states (N, 13): qvel holds them in the ball's frame."""
+    quaternion, local = states[:, 3:7], states[:, 10:13]
+    w, q = quaternion[:, :1], quaternion[:, 1:]
+    t = 2.0 * np.cross(q, local)
+    return local + w * t + np.cross(q, t)
 
 
 def plan_strokes(
@@ -201,7 +230,7 @@ def plan_strokes(
     valid = np.asarray(stimulus.valid, dtype=bool).copy()
     nominal = library.stacked("hitting_time")[indices]
     if generalize:
-        position, velocity, meet = hitting_states(library, indices, stimulus)
+        position, velocity, spin, meet = hitting_states(library, indices, stimulus)
     else:
         position, velocity, meet = stimulus.position, stimulus.velocity, stimulus.time
     arrival = np.where(valid, np.asarray(meet, dtype=float), nominal + 1.0)
@@ -211,7 +240,8 @@ def plan_strokes(
     duration = _duration(nominal, arrival)
     if not generalize:
         feasible = valid & _feasible(q_hit, qd_hit, duration, ret)
-        return StrokePlan(q_hit, qd_hit, arrival - duration, duration, ret, feasible)
+        target = library.stacked("target")[indices]
+        return StrokePlan(q_hit, qd_hit, arrival - duration, duration, ret, feasible, target)
     # the first (flight time, duration) that keeps the generalised stroke within the limits
     feasible = np.zeros(n, dtype=bool)
     base = library_flight_time(library)
@@ -221,7 +251,7 @@ def plan_strokes(
             break
         q, qd, ok = generalize_strokes(
             library, indices[rows], position[rows], velocity[rows],
-            aiming=aiming, flight_time=base + offset,
+            aiming=aiming, flight_time=base + offset, spin=spin[rows],
         )  # fmt: skip
         if offset == 0.0:  # an infeasible stroke keeps its first generalisation
             q_hit[rows], qd_hit[rows] = q, qd
@@ -235,8 +265,8 @@ def plan_strokes(
             q_hit[done], qd_hit[done], duration[done] = q[todo[good]], qd[todo[good]], dur[good]
             feasible[done] = True
             ok[todo[good]] = False
-    start = arrival - duration
-    return StrokePlan(q_hit, qd_hit, start, duration, ret, feasible)
+    target = default_target(_generalized_point(library, indices, position))
+    return StrokePlan(q_hit, qd_hit, arrival - duration, duration, ret, feasible, target)
 
 
 def library_flight_time(library: PrimitiveLibrary) -> float:
