@@ -23,6 +23,7 @@ from tabletennis.physics.arm import (
     obstacle_boxes,
 )
 from tabletennis.physics.balls import FLIGHT_STRIDE, initial_ball_states
+from tabletennis.physics.constants import EPISODE_STEPS
 from tabletennis.physics.outcomes import Outcome
 from tabletennis.physics.simulator import BatchSimulator
 from tabletennis.policy.gating import initial_policy
@@ -61,8 +62,8 @@ def test_labels_agree_with_the_full_horizon_and_far_fewer_steps(case):
     assert returned.sum() >= 4
     assert np.abs(new.landing_point[returned] - full.landing_point[returned]).max() < 1e-3
     full_steps, ball_steps = runs["decisive"].steps
-    assert runs["full"].steps == (32 * 1600, 0)
-    assert full_steps < 0.4 * 32 * 1600  # the full scene runs for well under half the horizon
+    assert runs["full"].steps == (32 * EPISODE_STEPS, 0)
+    assert full_steps < 0.4 * 32 * EPISODE_STEPS  # the full scene runs for well under half the horizon
     assert ball_steps > 0
 
 
