@@ -18,13 +18,13 @@ from typing import Any
 import numpy as np
 
 from tabletennis.backends import Backend, EpisodeBatch, LocalBackend
+from tabletennis.defaults import DEFAULT_BATCH_SIZE as DEFAULT_BATCH_SIZE  # re-exported
 from tabletennis.errors import UsageError
 from tabletennis.physics.outcomes import EpisodeOutcomes
 from tabletennis.policy.gating import GatingPolicy
 from tabletennis.primitives.library import PrimitiveLibrary, default_library
 from tabletennis.stimulus.source import BallSource
 
-DEFAULT_BATCH_SIZE = 250
 #: Batches handed to the backend at a time (progress is reported after each round), unless the
 #: backend has a ``batches_per_round`` of its own (the Ray backend: two per task slot).
 BATCHES_PER_ROUND = 8

@@ -1,7 +1,61 @@
+import json
 import subprocess
 import sys
 
 from tabletennis import cli
+
+#: Modules that a start-up or ``--help`` must not load: each costs seconds on a busy machine.
+HEAVY = ("mujoco", "rerun", "matplotlib", "ray", "scipy")
+
+
+def _heavy_modules_loaded(code: str) -> list[str]:
+    """The ``HEAVY`` modules loaded by a fresh interpreter that runs ``code``."""
+    loaded = f"sorted(m for m in {HEAVY!r} if m in sys.modules)"
+    report = f"import json, sys; print(json.dumps({loaded}))"
+    proc = subprocess.run(
+        [sys.executable, "-c", code + "\n" + report],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_importing_the_cli_loads_no_heavy_module():
+    assert _heavy_modules_loaded("import tabletennis.cli") == []
+
+
+def test_every_help_loads_no_heavy_module():
+    """``tabletennis --help`` and ``tabletennis CMD --help`` build every option without them."""
+    code = (
+        "import contextlib, io\n"
+        "from tabletennis import cli\n"
+        "for argv in [['--help']] + [[m.NAME, '--help'] for m in cli.COMMANDS]:\n"
+        "    with contextlib.redirect_stdout(io.StringIO()) as out:\n"
+        "        try:\n"
+        "            cli.main(argv)\n"
+        "        except SystemExit as exc:\n"
+        "            assert exc.code == 0, (argv, exc.code)\n"
+        "    assert 'usage:' in out.getvalue(), argv\n"
+    )
+    assert _heavy_modules_loaded(code) == []
+
+
+def test_the_light_defaults_are_the_ones_the_library_uses():
+    """One source of truth: the modules that use a default re-export the light module's."""
+    from tabletennis import defaults, evaluation, training, training_config
+    from tabletennis.io import recording
+    from tabletennis.policy import gating, learners
+
+    assert training.TrainingConfig is training_config.TrainingConfig
+    assert gating.DEFAULT_TEMPERATURE == training.TrainingConfig().temperature
+    assert evaluation.DEFAULT_BATCH_SIZE == training.TrainingConfig().batch_size
+    assert learners.tuned_default is defaults.tuned_default and learners.METHODS is defaults.METHODS
+    assert (recording.WEB_VIEWER_PORT, recording.GRPC_PORT) == (
+        defaults.WEB_VIEWER_PORT,
+        defaults.GRPC_PORT,
+    )
 
 
 def test_help_exits_zero(capsys):

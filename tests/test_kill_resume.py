@@ -42,9 +42,7 @@ class _Backend(FakeBackend):
         super().__init__()
     def close(self):
         pass
-tabletennis.backends.LocalBackend = _Backend
-import tabletennis.commands._common
-tabletennis.commands._common.LocalBackend = _Backend
+tabletennis.backends.LocalBackend = _Backend  # the commands import it from there when they run
 tabletennis.training._load_library = lambda config: FakeLibrary()
 tabletennis.training.BallSource = lambda *args, **kwargs: FakeSource()
 """

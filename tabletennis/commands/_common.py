@@ -1,4 +1,9 @@
-"""Arguments and helpers shared by sub-commands: counts, ball sources, physics, progress bars."""
+"""Arguments and helpers shared by sub-commands: counts, ball sources, physics, progress bars.
+
+Building the parser (``--help`` included) must stay fast: this module and every command module
+import at their top only what ``add_arguments`` needs; the simulator, the backends, the
+libraries and the progress bars are imported by the functions that use them, when a command runs.
+"""
 
 from __future__ import annotations
 
@@ -8,18 +13,17 @@ import json
 import os
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from tqdm import tqdm
-
-from tabletennis.backends import Backend, LocalBackend
 from tabletennis.config import OPTION
 from tabletennis.errors import StdoutError, UsageError
 from tabletennis.io.files import check_writable_folder
 from tabletennis.physics.profiles import DEFAULT_PROFILE, PROFILES
-from tabletennis.primitives.library import PrimitiveLibrary, default_library, load_library
-from tabletennis.ray_backend import RayBackend
-from tabletennis.stimulus.source import BallSource
+
+if TYPE_CHECKING:
+    from tabletennis.backends import Backend
+    from tabletennis.primitives.library import PrimitiveLibrary
+    from tabletennis.stimulus.source import BallSource
 
 
 def _number(text: str, cast, accept, unparsable: str, out_of_range: str):
@@ -201,6 +205,8 @@ def add_physics_argument(parser: argparse.ArgumentParser) -> None:
 
 def ball_source_from_args(args: argparse.Namespace) -> BallSource:
     """The ``BallSource`` of ``--launcher``/``--balls`` under ``--physics``."""
+    from tabletennis.stimulus.source import BallSource
+
     return BallSource(
         args.launcher,
         str(args.balls) if getattr(args, "balls", None) else None,
@@ -210,6 +216,8 @@ def ball_source_from_args(args: argparse.Namespace) -> BallSource:
 
 def library_from_args(args: argparse.Namespace) -> PrimitiveLibrary:
     """``--library FILE``, else the packaged library of ``--physics``."""
+    from tabletennis.primitives.library import default_library, load_library
+
     if getattr(args, "library", None):
         return load_library(args.library)
     return default_library(getattr(args, "physics", DEFAULT_PROFILE))
@@ -368,6 +376,8 @@ def progress_bar(total: int, desc: str, unit: str = "episode", disable: bool = F
 
     The returned callable also has ``.close()``. ``info`` entries are shown as the postfix.
     """
+    from tqdm import tqdm
+
     bar = tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, disable=disable, leave=False)
 
     def progress(done: int, total_: int, info: dict | None = None) -> None:
@@ -418,5 +428,9 @@ def backend_from_args(args: argparse.Namespace) -> Backend:
     if backend == "local":
         if address is not None:
             raise UsageError("--address needs --backend ray")
+        from tabletennis.backends import LocalBackend
+
         return LocalBackend(threads)
+    from tabletennis.ray_backend import RayBackend
+
     return RayBackend(address, threads_per_task=threads or 1)

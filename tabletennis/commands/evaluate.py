@@ -8,8 +8,7 @@ and success, and the simulation speed; with ``--json`` one object with ``episode
 from __future__ import annotations
 
 import argparse
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from tabletennis.commands._common import (
     LazyBar,
@@ -25,10 +24,12 @@ from tabletennis.commands._common import (
     print_json,
     progress_bar,
 )
+from tabletennis.defaults import DEFAULT_BATCH_SIZE, DEFAULT_TEMPERATURE
 from tabletennis.errors import UsageError
-from tabletennis.evaluation import DEFAULT_BATCH_SIZE, evaluate
-from tabletennis.policy.gating import DEFAULT_TEMPERATURE, GatingPolicy, initial_policy
-from tabletennis.primitives.library import PrimitiveLibrary
+
+if TYPE_CHECKING:
+    from tabletennis.policy.gating import GatingPolicy
+    from tabletennis.primitives.library import PrimitiveLibrary
 
 NAME = "evaluate"
 HELP = "headless success rate of a gating policy (Wilson interval, outcomes, per-primitive use)"
@@ -59,6 +60,8 @@ def load_policy(
 
     ``saved`` is the already loaded ``--policy`` file, if the caller read it first.
     """
+    from tabletennis.policy.gating import GatingPolicy, initial_policy
+
     temperature = getattr(args, "temperature", None)
     init = getattr(args, "init", None) or "distance"
     if temperature is not None and (
@@ -77,6 +80,11 @@ def load_policy(
 
 def run(args: argparse.Namespace) -> int:
     """Evaluate and print the result."""
+    import numpy as np
+
+    from tabletennis.evaluation import evaluate
+    from tabletennis.policy.gating import GatingPolicy
+
     saved = GatingPolicy.load(args.policy) if args.policy is not None else None
     library = library_from_args(args)
     policy = load_policy(args, library, saved)

@@ -21,11 +21,6 @@ from tabletennis.commands._common import (
     progress_bar,
 )
 from tabletennis.errors import UsageError
-from tabletennis.primitives.library import (
-    default_library_path,
-    generate_library,
-    load_library,
-)
 
 NAME = "library"
 HELP = "build (--out FILE), inspect and save the library of striking primitives"
@@ -68,6 +63,8 @@ def summary(library) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     """Build or inspect a library and print its summary."""
+    from tabletennis.primitives.library import default_library_path, generate_library, load_library
+
     if args.out is not None and args.library is not None:
         raise UsageError("give either --out (build) or --library (inspect), not both")
     if args.out is not None:

@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
-
 from tabletennis.commands._common import (
     add_backend_arguments,
     add_ball_source_arguments,
@@ -26,7 +24,6 @@ from tabletennis.commands._common import (
     print_json,
     progress_bar,
 )
-from tabletennis.oracle import oracle
 
 NAME = "oracle"
 HELP = "ceiling of selection: try every primitive on every ball (with/without generalisation)"
@@ -45,6 +42,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the oracle and print the result."""
+    import numpy as np
+
+    from tabletennis.oracle import oracle
+
     library = library_from_args(args)
     source = ball_source_from_args(args)
     source.check()

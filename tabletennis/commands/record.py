@@ -11,10 +11,8 @@ from __future__ import annotations
 
 import argparse
 import time
+from typing import TYPE_CHECKING
 
-import numpy as np
-
-from tabletennis.backends import LocalBackend
 from tabletennis.commands._common import (
     add_ball_source_arguments,
     add_library_arguments,
@@ -32,14 +30,12 @@ from tabletennis.commands._common import (
 )
 from tabletennis.commands.evaluate import load_policy
 from tabletennis.commands.replay import format_summary
-from tabletennis.episodes import record_episodes
+from tabletennis.defaults import DEFAULT_BATCH_SIZE
 from tabletennis.errors import UsageError
-from tabletennis.evaluation import DEFAULT_BATCH_SIZE, play_policy
-from tabletennis.io import recording
-from tabletennis.io.episode_plot import save_episode_figure
-from tabletennis.physics.balls import IncomingBalls
 from tabletennis.physics.constants import EPISODE_STEPS
-from tabletennis.physics.outcomes import Outcome
+
+if TYPE_CHECKING:
+    import numpy as np
 
 NAME = "record"
 HELP = "simulate episodes headlessly and record them to a Rerun .rrd file (and a picture)"
@@ -90,6 +86,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def first_of_each_kind(labels: np.ndarray, *, with_success: bool) -> np.ndarray:
     """Indices of the first episode of each failure label (and of the first return), in order."""
+    import numpy as np
+
+    from tabletennis.physics.outcomes import Outcome
+
     labels = np.asarray(labels)
     kinds = [o for o in Outcome if with_success or o != Outcome.RETURNED]
     picked = [int(np.argmax(labels == o)) for o in kinds if np.any(labels == o)]
@@ -98,6 +98,11 @@ def first_of_each_kind(labels: np.ndarray, *, with_success: bool) -> np.ndarray:
 
 def _select_from_evaluation(args, library, policy, source, backend):
     """Balls and primitives of the first failures of an evaluation with the same seed."""
+    import numpy as np
+
+    from tabletennis.evaluation import play_policy
+    from tabletennis.physics.balls import IncomingBalls
+
     bar = progress_bar(args.first_failures, "evaluating", disable=args.json)
     try:
         played = play_policy(
@@ -159,6 +164,13 @@ def _check_size(args: argparse.Namespace, stride: int) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Simulate, record and summarise; exit code 0."""
+    import numpy as np
+
+    from tabletennis.backends import LocalBackend
+    from tabletennis.episodes import record_episodes
+    from tabletennis.io import recording
+    from tabletennis.io.episode_plot import save_episode_figure
+
     check_output_file(args.out)
     if args.png is not None:
         check_output_file(args.png, "--png", suffixes=(".png",))

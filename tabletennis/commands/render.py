@@ -14,8 +14,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-
 from tabletennis.commands._common import (
     bounded_float,
     bounded_int,
@@ -25,14 +23,7 @@ from tabletennis.commands._common import (
     positive_int,
     print_json,
 )
-from tabletennis.episodes import video_episodes
 from tabletennis.errors import UsageError
-from tabletennis.io.plots import save_image
-from tabletennis.io.rendering import render_scene
-from tabletennis.physics.outcomes import Outcome
-from tabletennis.policy.gating import initial_policy
-from tabletennis.primitives.library import default_library
-from tabletennis.stimulus.source import BallSource
 
 NAME = "render"
 HELP = "render a picture (PNG) or a real-time video (MP4) of the scene, headless"
@@ -71,6 +62,14 @@ MAX_TIME = 10.0
 
 
 def _video(args: argparse.Namespace, size: tuple[int, int]) -> dict:
+    import numpy as np
+
+    from tabletennis.episodes import video_episodes
+    from tabletennis.physics.outcomes import Outcome
+    from tabletennis.policy.gating import initial_policy
+    from tabletennis.primitives.library import default_library
+    from tabletennis.stimulus.source import BallSource
+
     library = default_library()
     policy = initial_policy("distance", library)
     incoming = BallSource().draw(0, args.episodes, np.random.default_rng([args.seed, 0]))
@@ -99,6 +98,9 @@ def run(args: argparse.Namespace) -> int:
         check_video_output(args.video)
     printed: dict = {}
     if out is not None:
+        from tabletennis.io.plots import save_image
+        from tabletennis.io.rendering import render_scene
+
         width, height = args.width or 1280, args.height or 720
         save_image(out, render_scene(width, height, args.seed, args.time))
         printed.update({"out": str(out), "width": width, "height": height})

@@ -16,9 +16,8 @@ import sys
 from pathlib import Path
 
 from tabletennis.commands._common import check_output_file, output_path, positive_int, print_json
+from tabletennis.defaults import GRPC_PORT, WEB_VIEWER_PORT
 from tabletennis.errors import UsageError
-from tabletennis.io import recording
-from tabletennis.io.episode_plot import save_episode_figure
 
 NAME = "replay"
 HELP = "open a recording in the Rerun viewer, or print what it holds (episodes, outcomes)"
@@ -40,13 +39,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--web-port",
         type=positive_int,
-        default=recording.WEB_VIEWER_PORT,
+        default=WEB_VIEWER_PORT,
         help="HTTP port of the web viewer (default %(default)s)",
     )
     parser.add_argument(
         "--grpc-port",
         type=positive_int,
-        default=recording.GRPC_PORT,
+        default=GRPC_PORT,
         help="port of the gRPC server that holds the recording (default %(default)s)",
     )
     parser.add_argument(
@@ -87,6 +86,8 @@ def format_summary(summary) -> str:
 
 def serve(args: argparse.Namespace) -> int:
     """Serve the recording to a browser until the server ends or Ctrl-C; exit code 0."""
+    from tabletennis.io import recording
+
     server = recording.serve_web(args.file, args.web_port, args.grpc_port)
     print(f"serving {args.file}; open {recording.web_viewer_url(args.web_port, args.grpc_port)}")
     print(
@@ -107,6 +108,9 @@ def run(args: argparse.Namespace) -> int:
     """Open or summarise the recording; exit code 0, or 2 (via the CLI) for a bad file."""
     if args.web:
         return serve(args)
+    from tabletennis.io import recording
+    from tabletennis.io.episode_plot import save_episode_figure
+
     if args.png is not None:
         check_output_file(args.png, "--png", suffixes=(".png",))
         paths = recording.read_episode_paths(args.file)

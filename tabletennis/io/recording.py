@@ -50,6 +50,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from tabletennis.defaults import GRPC_PORT as GRPC_PORT  # re-exported: stated there
+from tabletennis.defaults import WEB_VIEWER_PORT as WEB_VIEWER_PORT
 from tabletennis.errors import UsageError
 from tabletennis.io.files import atomic_output, incomplete_write_error
 from tabletennis.physics.constants import BALL_RADIUS, TABLE_HEIGHT, TABLE_LENGTH, TABLE_WIDTH
@@ -960,9 +962,6 @@ def viewer_command(path: str | Path) -> list[str]:
     return [sys.executable, "-m", "rerun_cli", str(path)]
 
 
-#: Ports of ``rerun --serve-web``: the web viewer (HTTP) and the gRPC proxy that holds the data.
-WEB_VIEWER_PORT = 9090
-GRPC_PORT = 9876
 #: Both servers listen here only: the recording is not shown to the network.
 WEB_BIND = "127.0.0.1"
 

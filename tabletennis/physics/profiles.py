@@ -37,8 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-
-import mujoco
+from typing import TYPE_CHECKING
 
 from tabletennis.errors import UsageError
 from tabletennis.physics.constants import (
@@ -49,6 +48,9 @@ from tabletennis.physics.constants import (
     BALL_RADIUS,
 )
 from tabletennis.physics.flight import PADDLE_GRIP, PADDLE_KEPT, AimingModel, FlightModel
+
+if TYPE_CHECKING:  # only for a type hint: the command line's --physics needs no MuJoCo
+    import mujoco
 
 #: The ball geom whose fluid coefficients a profile sets.
 BALL_GEOM = "ball"

@@ -38,6 +38,7 @@ from reps.softmax import (
     mean_kl,
     sample_categorical,
 )
+from tabletennis.defaults import DEFAULT_TEMPERATURE as DEFAULT_TEMPERATURE  # re-exported
 from tabletennis.errors import UsageError
 from tabletennis.io.files import atomic_write_text
 from tabletennis.io.schema import parse_json, require_array, require_mapping
@@ -52,8 +53,6 @@ MAX_WEIGHT = 1e100
 
 #: Names of the built-in initial policies (anything else is read as a policy file).
 INITIAL_POLICIES = ("uniform", "distance")
-#: Default temperature (m²) of the distance-based prior: π(i | s) ∝ exp(−d_i(s)² / T).
-DEFAULT_TEMPERATURE = 0.01
 
 
 @dataclass(frozen=True)

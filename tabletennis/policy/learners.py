@@ -29,9 +29,7 @@ contextual bandit of the tests, recorded in ``tabletennis/policy/tuned_learners.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
@@ -44,24 +42,13 @@ from reps.policy_gradient import (
     reinforce_gradient,
 )
 from reps.softmax import log_softmax, mean_entropy, mean_kl
+from tabletennis.defaults import METHODS as METHODS  # re-exported: stated in tabletennis.defaults
+from tabletennis.defaults import TUNED_PATH as TUNED_PATH
+from tabletennis.defaults import tuned_default as tuned_default
 from tabletennis.errors import UsageError
 from tabletennis.policy.gating import reps_gating_update
 
-#: The learners ``tabletennis train --method`` offers.
-METHODS = ("reps", "reinforce", "enac", "thompson")
-#: The tuning record whose chosen values are the meta-parameter defaults.
-TUNED_PATH = Path(__file__).with_name("tuned_learners.json")
-
 State = dict[str, np.ndarray]
-
-
-def tuned_default(method: str, name: str, path: Path = TUNED_PATH) -> float:
-    """The meta-parameter ``name`` of ``method`` chosen by ``scripts/tune_learners.py``."""
-    record = json.loads(Path(path).read_text())
-    try:
-        return float(record["chosen"][method][name])
-    except KeyError:
-        raise ValueError(f"no tuned value of {name!r} for {method!r} in {path}") from None
 
 
 @dataclass(frozen=True)
