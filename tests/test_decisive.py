@@ -63,7 +63,7 @@ def test_labels_agree_with_the_full_horizon_and_far_fewer_steps(case):
     assert np.abs(new.landing_point[returned] - full.landing_point[returned]).max() < 1e-3
     full_steps, ball_steps = runs["decisive"].steps
     assert runs["full"].steps == (32 * EPISODE_STEPS, 0)
-    assert full_steps < 0.4 * 32 * EPISODE_STEPS  # the full scene runs for well under half the horizon
+    assert full_steps < 0.4 * 32 * EPISODE_STEPS  # the full scene: well under half the horizon
     assert ball_steps > 0
 
 
