@@ -12,7 +12,8 @@ the same seed gives the same serves. The prediction made to accept them is retur
 The ranges of the parametric serves live in one place, ``PRESETS`` (see ``LauncherPreset`` for
 the meaning of each range). The preset ``rally`` replays real incoming balls
 (``tabletennis.stimulus.rally``): it keeps those that bounce on the robot's half and cross the
-hitting plane in time (anywhere on it).
+hitting plane in time (anywhere on it); ``mixed`` draws each ball from ``default`` or
+``rally``.
 """
 
 from __future__ import annotations
@@ -53,6 +54,8 @@ class LauncherPreset:
         sidespin: spin about the vertical axis (rad/s; + curves the ball to +y).
         description: one line for the command line's help.
         source: a ball-states JSON file to replay instead (then the ranges are unused).
+        mixture: names of presets to draw from instead, each ball from one of them with equal
+            probability (then the ranges are unused).
     """
 
     x: tuple[float, float] = (-1.75, -1.5)
@@ -65,6 +68,7 @@ class LauncherPreset:
     sidespin: tuple[float, float] = (-10.0, 10.0)
     description: str = ""
     source: str | None = None
+    mixture: tuple[str, ...] = ()
 
 
 #: The flight model that turns a preset's aimed bounce into a launch velocity: part of the
@@ -92,6 +96,10 @@ PRESETS: dict[str, LauncherPreset] = {
     "rally": LauncherPreset(
         description="real incoming balls from human and robot rallies (CC-BY 4.0 Google LLC)",
         source="rallies-even.json",
+    ),
+    "mixed": LauncherPreset(
+        description="each ball a default serve or a real rally ball, with equal probability",
+        mixture=("default", "rally"),
     ),
 }
 
@@ -160,6 +168,12 @@ def launch(
     if n == 0:
         none = BallStates.concatenate([])
         return IncomingBalls(none, predict_hitting_plane(none, physics=physics))
+    if preset.mixture:
+        which = gen.integers(len(preset.mixture), size=n)
+        parts = [launch(name, int(np.sum(which == k)), gen, physics)
+                 for k, name in enumerate(preset.mixture)]  # fmt: skip
+        drawn = np.concatenate([np.flatnonzero(which == k) for k in range(len(parts))])
+        return IncomingBalls.concatenate(parts).subset(np.argsort(drawn, kind="stable"))
     if preset.source is not None:
         pool = rally_pool(str(resolve_source(preset.source)), physics)
         balls = pool.subset(gen.choice(len(pool), size=n, replace=n > len(pool)))
