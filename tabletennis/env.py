@@ -158,9 +158,10 @@ class TableTennisTask(base.Task):
         """Label the episode so far, once something happened that can decide it.
 
         It is decided once the ball lands after a hit, at a fault that no later contact undoes
-        (arm collision, double touch, volley, an unstable simulation), or at the horizon. Only
-        contacts and instabilities change a label, so the episode is relabelled only after
-        steps that had one (and at the horizon): linear, not quadratic, in its length.
+        (arm collision, double touch, robot touch, volley, an unstable simulation), or at the
+        horizon. Only contacts and instabilities change a label, so the episode is relabelled
+        only after steps that had one (and at the horizon): linear, not quadratic, in its
+        length.
         """
         super().after_step(physics)
         rows = physics.recorded_sensordata()[0]
@@ -172,7 +173,12 @@ class TableTennisTask(base.Task):
         outcomes = label_sensordata(self._layout, rows[None])
         label = int(outcomes.label[0])
         landed = bool(np.isfinite(outcomes.landing_point[0]).all())
-        final = label in (Outcome.ARM_COLLISION, Outcome.DOUBLE_TOUCH, Outcome.INVALID)
+        final = label in (
+            Outcome.ARM_COLLISION,
+            Outcome.DOUBLE_TOUCH,
+            Outcome.INVALID,
+            Outcome.ROBOT_TOUCH,
+        )
         if landed or final or at_horizon:
             self._label = label
 
@@ -204,7 +210,7 @@ class TableTennisTask(base.Task):
 
 #: The contact channels of ``SensorLayout`` whose events can decide an outcome.
 _DECIDING_CHANNELS = ("ball_paddle", "ball_own", "ball_opponent", "ball_net", "ball_floor",
-                      "arm_table", "arm_net")  # fmt: skip
+                      "arm_table", "arm_net", "ball_robot")  # fmt: skip
 
 
 def _may_decide(layout: SensorLayout, rows: np.ndarray) -> bool:

@@ -20,7 +20,7 @@ from reps.softmax import sample_categorical
 from tabletennis.errors import UsageError
 from tabletennis.io.recording import DEFAULT_STATE_STRIDE, RecordingSummary, write_recording
 from tabletennis.io.rendering import write_episode_video
-from tabletennis.physics.arm import blade_centre, obstacle_boxes
+from tabletennis.physics.arm import obstacle_boxes
 from tabletennis.physics.balls import BallStates, Stimulus
 from tabletennis.physics.constants import TIMESTEP
 from tabletennis.physics.outcomes import EpisodeOutcomes, Outcome
@@ -61,19 +61,17 @@ def stroke_window(
     boxes = obstacle_boxes(simulator.model)
     follow = follow_through(plan)
     hit_time = plan.start_time + plan.duration
-    _, radius = blade_centre(np.asarray(plan.q_hit[:1]))
 
-    def blade(episodes: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    def joints(episodes: np.ndarray, steps: np.ndarray) -> np.ndarray:
         tr = steps * TIMESTEP - hit_time[episodes, None]
         tr = np.clip(tr, 0.0, plan.return_time[episodes, None])
-        return blade_centre(polyval(follow[episodes], tr))[0]
+        return polyval(follow[episodes], tr)
 
     return StrokeWindow(
         start,
         clear_from_step(plan, boxes, ARM_MARGIN, follow=follow),
         np.asarray(invalid),
-        blade,
-        radius,
+        joints,
     )
 
 

@@ -19,8 +19,11 @@ from tabletennis.primitives.library import PrimitiveLibrary
 from tabletennis.stimulus.prediction import predict_hitting_plane
 
 #: How close an outcome came to a return, best first (for the oracle's failure breakdown).
-_CLOSENESS = ("RETURNED", "OUT", "NET", "OWN_HALF", "DOUBLE_TOUCH", "TIMEOUT", "MISS",
-              "ARM_COLLISION", "INVALID")  # fmt: skip
+#: ROBOT_TOUCH ranks above MISS: the robot met the ball, if not with the blade's face.
+_CLOSENESS = ("RETURNED", "OUT", "NET", "OWN_HALF", "DOUBLE_TOUCH", "TIMEOUT", "ROBOT_TOUCH",
+              "MISS", "ARM_COLLISION", "INVALID")  # fmt: skip
+if set(_CLOSENESS) != {o.name for o in Outcome} or len(_CLOSENESS) != len(Outcome):
+    raise AssertionError("_CLOSENESS must rank every Outcome once")
 
 
 @dataclasses.dataclass(frozen=True)

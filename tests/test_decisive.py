@@ -106,8 +106,17 @@ def test_ball_flies_the_same_in_the_ball_scene_as_beside_the_resting_arm(case):
     )
     qf, vf = scene.ball_state_indices(full)
     qb, vb = scene.ball_state_indices(ball)
-    assert np.abs(sf[..., qf] - sb[..., qb]).max() < 1e-9
-    assert np.abs(sf[..., vf] - sb[..., vb]).max() < 1e-9
+    # until the ball comes near the arm at home (where the simulator stops using the flight)
+    from tabletennis.physics.arm import robot_gap
+    from tabletennis.physics.constants import BALL_RADIUS
+    from tabletennis.physics.simulator import ROBOT_MARGIN
+
+    gap = robot_gap(sb[..., qb[:3]], np.broadcast_to(HOME_QPOS, (8, steps, 7)))
+    apart = np.cumsum(gap <= BALL_RADIUS + ROBOT_MARGIN, axis=1) == 0
+    assert apart.mean() > 0.9
+    assert np.abs(sf[..., qf] - sb[..., qb])[apart].max() < 1e-9
+    assert np.abs(sf[..., vf] - sb[..., vb])[apart].max() < 1e-9
+    assert np.abs(sf[..., qf] - sb[..., qb])[~apart].max() > 1e-3  # the arm is in the way
     # the kept flight is that ball-only trajectory
     flight = incoming.stimulus.flight
     kept = flight.states[:8, 1 : steps // FLIGHT_STRIDE]
@@ -138,15 +147,26 @@ def test_arm_kinematics_and_clearance_bound():
     assert clearance(np.asarray(HOME_QPOS), boxes) > 0.1  # home is well clear
 
 
-def test_a_ball_flying_alone_that_comes_near_the_blade_goes_back_to_the_full_scene():
-    from tabletennis.physics.arm import arm_base_position, arm_reach
+def test_a_ball_flying_alone_that_comes_near_the_robot_goes_back_to_the_full_scene():
+    """Any part of the robot counts, not only the blade: here the forearm of the arm at home."""
+    from tabletennis.physics.arm import arm_base_position, arm_reach, robot_gap
+    from tabletennis.physics.constants import BALL_RADIUS
+    from tabletennis.physics.simulator import ROBOT_MARGIN
 
     horizon, m = 60, 2
     base = arm_base_position()
-    blade_at = base + np.array([-0.8, 0.0, -0.2])  # a planned blade that does not move
+    forearm = arm_model().geom("forearm")
+    data = mujoco.MjData(arm_model())
+    data.qpos[:] = HOME_QPOS
+    mujoco.mj_kinematics(arm_model(), data)
+    at_forearm = data.geom_xpos[forearm.id] + np.array([-0.09, 0.0, 0.0])
+    near = BALL_RADIUS + ROBOT_MARGIN
+    assert 0 < robot_gap(at_forearm, HOME_QPOS) <= near  # within the margin, not touching
+    blade = data.geom("paddle_blade").xpos
+    assert np.linalg.norm(at_forearm - blade) > 0.075 + 0.1  # far from the blade
     position = np.zeros((m, horizon, 3))
     position[:] = base + np.array([-3.0, 0.0, 0.0])  # far out of reach
-    position[0, 30:40] = blade_at + np.array([0.05, 0.0, 0.0])  # episode 0 passes the blade
+    position[0, 30:40] = at_forearm  # episode 0 passes the forearm
     phase = np.array([1, 1])
     restart = np.array([45, 45])
     frontier = np.array([50, 50])
@@ -154,13 +174,13 @@ def test_a_ball_flying_alone_that_comes_near_the_blade_goes_back_to_the_full_sce
     full_state = np.zeros((m, 4))
     left_state = np.arange(8.0).reshape(m, 4)
     hold = np.zeros(m, dtype=np.int64)
-    contact = np.ones((5, m, horizon), dtype=bool)
+    contact = np.ones((7, m, horizon), dtype=bool)
     arm = np.ones((m, horizon), dtype=bool)
     distance = np.zeros((m, horizon))
     BatchSimulator._check_flights(
         np.arange(m), np.array([20, 20]), left, frontier, position,
-        lambda rows, at: np.broadcast_to(blade_at, at.shape + (3,)),
-        base, arm_reach() + 0.04, 0.115, horizon,
+        lambda rows, at: np.broadcast_to(HOME_QPOS, at.shape + (7,)),
+        base, arm_reach() + near, near, horizon,
         back=(phase, restart, full_state, left_state, hold, contact, arm, distance),
     )  # fmt: skip
     assert phase.tolist() == [0, 1]  # back to the full scene; the other flies on
@@ -168,6 +188,39 @@ def test_a_ball_flying_alone_that_comes_near_the_blade_goes_back_to_the_full_sce
     np.testing.assert_array_equal(full_state[0], left_state[0])
     assert not contact[:, 0, 10:].any() and contact[:, 0, :10].all() and contact[:, 1].all()
     assert not arm[0, 10:].any() and np.isinf(distance[0, 10:]).all()
+
+
+def test_robot_gap_covers_every_collision_geom():
+    """Every point inside any of the robot's collision geoms (links, handle, blade, pedestal,
+    mount) has ``robot_gap`` <= 0: the bound the decisive simulation flies the ball alone by."""
+    from tabletennis.physics.arm import COLLISION_GROUP, robot_gap
+
+    model = arm_model()
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(1)
+    geoms = [g for g in range(model.ngeom) if model.geom_group[g] == COLLISION_GROUP]
+    assert len(geoms) == 11  # 7 links' geoms, handle, blade, pedestal, mount
+    kinds = mujoco.mjtGeom
+    for q in rng.uniform(-2.0, 2.0, (10, 7)):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        points = []
+        for g in geoms:
+            size, k = model.geom_size[g], model.geom_type[g]
+            u = rng.normal(size=(200, 3))
+            ball = u / np.linalg.norm(u, axis=1, keepdims=True) * rng.uniform(0, 1, (200, 1))
+            if k == kinds.mjGEOM_SPHERE:
+                local = ball * size[0]
+            elif k == kinds.mjGEOM_CAPSULE:
+                local = ball * size[0] + np.outer(rng.uniform(-1, 1, 200), [0, 0, size[1]])
+            else:
+                assert k == kinds.mjGEOM_CYLINDER
+                angle, r = rng.uniform(0, 2 * np.pi, 200), size[0] * np.sqrt(rng.uniform(0, 1, 200))
+                local = np.stack([r * np.cos(angle), r * np.sin(angle),
+                                  rng.uniform(-1, 1, 200) * size[1]], axis=1)  # fmt: skip
+            points.append(data.geom_xpos[g] + local @ data.geom_xmat[g].reshape(3, 3).T)
+        points = np.concatenate(points)
+        assert np.all(robot_gap(points, np.broadcast_to(q, (len(points), 7))) <= 1e-9)
 
 
 def test_decisive_agrees_with_the_full_horizon_under_the_identified_physics():

@@ -9,12 +9,13 @@ from hypothesis import strategies as st
 
 from tabletennis.physics import scene
 from tabletennis.physics.constants import EPISODE_STEPS, TIMESTEP
-from tabletennis.physics.outcomes import EpisodeOutcomes, Outcome, label_outcomes
+from tabletennis.physics.outcomes import EpisodeOutcomes, Outcome, ball_decided, label_outcomes
 from tabletennis.physics.simulator import BatchSimulator
 from tabletennis.primitives import aiming
 from tabletennis.stimulus import launcher, prediction
 
-CHANNELS = ("paddle", "own", "opponent", "net", "floor", "arm")
+#: "robot": the ball touches the robot but the blade; "rim": the blade with a rim-like normal.
+CHANNELS = ("paddle", "own", "opponent", "net", "floor", "arm", "robot", "rim")
 T = 400
 
 
@@ -26,15 +27,24 @@ def episode(*events, t=T):
     return c
 
 
-def label(*episodes, invalid=None):
+def batch_of(*episodes):
+    """The labeller's channels of a batch: blade contacts (face or rim) and their face flag."""
     batch = {name: np.stack([e[name] for e in episodes]) for name in CHANNELS}
+    batch["face"] = ~batch["rim"]  # a rim contact has the rim's normal; the face's otherwise
+    batch["paddle"] = batch["paddle"] | batch["rim"]
+    return batch
+
+
+def label(*episodes, invalid=None):
+    batch = batch_of(*episodes)
     n, t = batch["paddle"].shape
     position = np.zeros((n, t, 3))
     position[..., 0] = np.arange(t) * 0.01  # x encodes the step, to check the landing point
     distance = np.tile(np.linspace(1.0, -0.001, t), (n, 1))
     return label_outcomes(
         batch["paddle"], batch["own"], batch["opponent"], batch["net"], batch["floor"],
-        batch["arm"], position, distance, invalid=invalid,
+        batch["arm"], position, distance, robot=batch["robot"], face=batch["face"],
+        invalid=invalid,
     )  # fmt: skip
 
 
@@ -69,6 +79,50 @@ CASES = {
     "volley": ([("paddle", 30, 3), ("opponent", 300, 3)], Outcome.INVALID),
     "still flying at the end": ([BOUNCE, HIT], Outcome.TIMEOUT),
     "bad serve, no contact at all": ([], Outcome.MISS),
+    # the ball touches the robot anywhere but the blade's face: ROBOT_TOUCH unless final before
+    "rim instead of the face": (
+        [BOUNCE, ("rim", 120, 3), ("opponent", 300, 3)],
+        Outcome.ROBOT_TOUCH,
+    ),
+    "forearm after the bounce": (
+        [BOUNCE, ("robot", 120, 3), ("floor", 300, 3)],
+        Outcome.ROBOT_TOUCH,
+    ),
+    "robot before the bounce": ([("robot", 30, 3), BOUNCE], Outcome.ROBOT_TOUCH),
+    "rim volley": ([("rim", 30, 3), ("opponent", 300, 3)], Outcome.ROBOT_TOUCH),
+    "face volley, then the arm": ([("paddle", 30, 3), ("robot", 60, 3)], Outcome.INVALID),
+    "hit, then the arm on the way": (
+        [BOUNCE, HIT, ("robot", 150, 3), ("opponent", 300, 3)],
+        Outcome.ROBOT_TOUCH,
+    ),
+    "hit, then the rim (a second touch)": (
+        [BOUNCE, HIT, ("rim", 150, 3), ("opponent", 300, 3)],
+        Outcome.ROBOT_TOUCH,
+    ),
+    "returned, then touches the robot": (
+        [BOUNCE, HIT, ("opponent", 300, 3), ("robot", 350, 3)],
+        Outcome.RETURNED,
+    ),
+    "double touch, then the arm": (
+        [BOUNCE, HIT, ("paddle", 140, 3), ("robot", 160, 3)],
+        Outcome.DOUBLE_TOUCH,
+    ),
+    "missed past the robot, floor, then the pedestal": (
+        [BOUNCE, ("floor", 200, 5), ("robot", 250, 3)],
+        Outcome.MISS,
+    ),
+    "a face touch that slides onto the rim is the face's": (
+        [BOUNCE, ("paddle", 120, 2), ("rim", 122, 2), ("opponent", 300, 3)],
+        Outcome.RETURNED,
+    ),
+    "the robot and a landing in the same step: the robot": (
+        [BOUNCE, HIT, ("robot", 300, 3), ("opponent", 300, 3)],
+        Outcome.ROBOT_TOUCH,
+    ),
+    "arm collision beats robot touch": (
+        [BOUNCE, ("robot", 120, 3), ("arm", 200, 5)],
+        Outcome.ARM_COLLISION,
+    ),
 }
 
 
@@ -134,18 +188,72 @@ def test_batch_labels_do_not_depend_on_the_other_episodes(batch):
         np.testing.assert_array_equal(together.landing_point[i], alone.landing_point[0])
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.lists(event, max_size=7), st.integers(0, T))
+def test_a_decided_label_does_not_change_with_later_contacts(events, frontier):
+    """``ball_decided`` (the decisive simulation's stopping rule) against the labeller."""
+    e = episode(*[ev for ev in events if ev[0] != "arm"])  # arm collisions are followed apart
+    cut = {name: a.copy() for name, a in e.items()}
+    for a in cut.values():
+        a[frontier:] = False
+    b = batch_of(cut)
+    decided, _, _ = ball_decided(
+        b["paddle"], b["own"], b["opponent"], b["net"], b["floor"], np.array([frontier]),
+        robot=b["robot"], face=b["face"],
+    )  # fmt: skip
+    if decided[0]:
+        assert label(cut).label[0] == label(e).label[0]
+    if frontier == T:
+        assert decided[0] or label(e).label[0] in (Outcome.TIMEOUT, Outcome.MISS)
+
+
 # --- physical episodes ---------------------------------------------------------------------
 
 
-def test_arm_held_still_misses():
+def test_arm_held_still_misses_or_is_touched():
+    """A ball that the still arm does not block is missed; one that flies into it touched it."""
     balls = launcher.launch_balls("default", 12, 11)
     with BatchSimulator(chunk_size=6) as sim:
         ctrl = np.tile(scene.home_ctrl(sim.model), (1, EPISODE_STEPS, 1))
         out = sim.run(balls, ctrl).outcomes
     untouched = out.min_paddle_distance > 0
     assert untouched.sum() >= 10
-    assert np.all(out.label[untouched] == Outcome.MISS)
+    assert set(out.label[untouched].tolist()) <= {Outcome.MISS, Outcome.ROBOT_TOUCH}
+    assert (out.label == Outcome.MISS).sum() >= 6
     assert np.isnan(out.hit_time[untouched]).all()
+
+
+#: Balls shot at the arm held at home (scene.xml): its blade faces the opponent (-x) at
+#: (1.491, 0, 1.18), the forearm's middle is at (1.566, 0, 0.892), the upper arm's at
+#: (1.793, 0, 0.976).
+SHOTS = {
+    "forearm, from the front": ((1.35, 0.0, 0.90), (5.0, 0.0, 0.0), Outcome.ROBOT_TOUCH),
+    "upper arm, from the side": ((1.79, 0.4, 0.985), (0.0, -5.0, 0.0), Outcome.ROBOT_TOUCH),
+    "blade face, from the front": ((1.25, 0.0, 1.19), (5.0, 0.0, 0.0), Outcome.INVALID),
+    "blade rim, from above": ((1.491, 0.0, 1.5), (0.0, 0.0, -5.0), Outcome.ROBOT_TOUCH),
+    "blade rim, from the side": ((1.491, 0.3, 1.18), (0.0, -5.0, 0.0), Outcome.ROBOT_TOUCH),
+    "past the arm": ((1.0, 0.5, 1.2), (5.0, 0.0, 0.0), Outcome.MISS),
+}
+
+
+def test_a_ball_shot_at_the_robot_touches_it_unless_it_meets_the_blade_face():
+    """The ball collides with the whole robot; only the face gives a hit (here a volley, so
+    INVALID: no bounce before it), anything else is ROBOT_TOUCH."""
+    from tabletennis.physics.balls import BallStates
+
+    pos = np.array([p for p, _, _ in SHOTS.values()])
+    vel = np.array([v for _, v, _ in SHOTS.values()])
+    with BatchSimulator() as sim:
+        ctrl = np.tile(scene.home_ctrl(sim.model), (1, 700, 1))
+        result = sim.run(BallStates(pos, vel, np.zeros_like(pos)), ctrl, keep_states=True)
+    assert not result.warnings
+    labels = {name: Outcome(x) for name, x in zip(SHOTS, result.outcomes.label, strict=True)}
+    assert labels == {name: expected for name, (_, _, expected) in SHOTS.items()}
+    face = list(SHOTS).index("blade face, from the front")
+    assert result.outcomes.hit_time[face] == pytest.approx(0.044, abs=0.003)  # the face's hit
+    # the ball bounced off the forearm (it did not pass through): it flies back towards -x
+    qpos, qvel = scene.ball_state_indices(sim.model)
+    assert result.states[0, 200, qvel[0]] < 0
 
 
 @pytest.fixture(scope="module")
@@ -180,3 +288,11 @@ def test_paddle_knocking_the_ball_into_the_net_gives_net(paddle_episodes):
     out = run(low, 0.2)
     assert out.counts()["NET"] >= 9
     assert out.counts()["NET"] + out.counts()["RETURNED"] == len(out)  # net cord balls may go over
+
+
+def test_label_values_are_stable_and_robot_touch_is_appended():
+    """Files on disk store the integer labels: existing values keep their meaning."""
+    names = ["RETURNED", "MISS", "NET", "OUT", "OWN_HALF", "DOUBLE_TOUCH", "ARM_COLLISION",
+             "INVALID", "TIMEOUT", "ROBOT_TOUCH"]  # fmt: skip
+    assert [o.name for o in Outcome] == names
+    assert [int(o) for o in Outcome] == list(range(len(names)))

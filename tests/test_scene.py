@@ -94,6 +94,12 @@ def test_the_arm_collides_with_table_and_net_but_the_ball_only_through_pairs():
     }
     for other in ("table_own", "table_opponent", "net", "floor", "paddle_blade"):
         assert frozenset(("ball", other)) in pairs
+    # the ball collides with the whole robot: every collision geom (group 3) has its pair
+    robot = [model.geom(g).name for g in range(model.ngeom) if model.geom_group[g] == 3]
+    assert len(robot) == 11
+    for part in robot:
+        assert frozenset(("ball", part)) in pairs
+        assert not collide("ball", part)
 
 
 @pytest.mark.parametrize("name", scene.SCENES)

@@ -18,10 +18,15 @@
   The scene's keyframe "home" sets these joint angles (this file has no keyframe because a key
   must list the qpos of the whole scene).
 
-  Collisions: the arm's collision geoms (class arm_collision) have contype 2 and conaffinity 0,
-  so they never touch each other or the ball by default; they touch geoms whose conaffinity has
-  bit 2 set (e.g. a table with conaffinity 3), and the ball touches the blade (paddle_blade) only
-  through the scene's explicit <pair> with calibrated solref.
+  Collisions: the arm's collision geoms (class arm_collision: shoulder_yaw, shoulder, upper_arm,
+  elbow, forearm, wrist, hand, paddle_handle, paddle_blade; together they cover every visual
+  geom of the moving links) have contype 2 and conaffinity 0, so they never touch each other or
+  the ball by default; they touch geoms whose conaffinity has bit 2 set (the table, the net and
+  the floor). The pedestal and its mount are covered by the static geoms of class arm_static
+  (pedestal, mount; contype and conaffinity 0: they sit on the floor by design and touch only the
+  ball). The ball touches every one of these geoms, each through an explicit <pair> of
+  ball_robot_contacts.xml (the blade's with calibrated solref, ball_paddle_contacts.xml); its
+  touches of anything but the blade's face are ROBOT_TOUCH (tabletennis/physics/outcomes.py).
 
   Actuators: position servos with gravity compensation (body gravcomp), stiff enough to track a
   striking movement (tabletennis.episodes adds velocity and inertia feed-forward to the targets);
@@ -42,6 +47,9 @@
         <geom contype="2" conaffinity="0" group="3" density="0" rgba="0.9 0.4 0.2 0.4"
               friction="0.8 0.02 0.002"/>
       </default>
+      <default class="arm_static">
+        <geom contype="0" conaffinity="0" group="3" density="0" rgba="0.9 0.4 0.2 0.4"/>
+      </default>
     </default>
   </default>
 
@@ -50,14 +58,20 @@
       <geom name="arm_pedestal" class="arm_visual" type="cylinder" pos="0 0 -0.61" size="0.08 0.61"
             rgba="0.25 0.25 0.28 1"/>
       <geom name="arm_mount" class="arm_visual" type="cylinder" pos="0 0 -0.06" size="0.1 0.04"/>
+      <geom name="pedestal" class="arm_static" type="capsule" fromto="0 0 -1.14 0 0 -0.10"
+            size="0.08"/>
+      <geom name="mount" class="arm_static" type="sphere" pos="0 0 -0.06" size="0.108"/>
       <body name="link1" gravcomp="1">
         <inertial pos="0 0 0" mass="3.0" diaginertia="0.02 0.02 0.015"/>
         <joint name="joint1" axis="0 0 1" range="-2.6 2.6"/>
         <geom class="arm_visual" type="cylinder" size="0.075 0.05"/>
+        <geom name="shoulder_yaw" class="arm_collision" type="cylinder" size="0.075 0.05"/>
         <body name="link2" gravcomp="1">
           <inertial pos="0 0 0" mass="2.0" diaginertia="0.01 0.01 0.01"/>
           <joint name="joint2" axis="0 1 0" range="-2.0 2.0"/>
           <geom class="arm_visual" type="cylinder" size="0.06 0.07" zaxis="0 1 0"/>
+          <geom name="shoulder" class="arm_collision" type="cylinder" size="0.06 0.07"
+                zaxis="0 1 0"/>
           <body name="link3" gravcomp="1">
             <inertial pos="-0.275 0 0" mass="2.5" diaginertia="0.003 0.065 0.065"/>
             <joint name="joint3" axis="1 0 0" range="-2.8 2.8"/>
@@ -68,6 +82,8 @@
               <inertial pos="-0.05 0 0" mass="0.6" diaginertia="0.001 0.002 0.002"/>
               <joint name="joint4" axis="0 1 0" range="-0.9 3.1"/>
               <geom class="arm_visual" type="cylinder" size="0.05 0.055" zaxis="0 1 0"/>
+              <geom name="elbow" class="arm_collision" type="cylinder" size="0.05 0.055"
+                    zaxis="0 1 0"/>
               <body name="link5" gravcomp="1">
                 <inertial pos="-0.15 0 0" mass="1.0" diaginertia="0.001 0.008 0.008"/>
                 <joint name="joint5" axis="1 0 0" range="-2.8 2.8"/>
@@ -78,12 +94,16 @@
                   <inertial pos="0 0 0" mass="0.35" diaginertia="0.0004 0.0004 0.0004"/>
                   <joint name="joint6" axis="0 1 0" range="-2.0 2.0" armature="0.02" damping="0.1"/>
                   <geom class="arm_visual" type="cylinder" size="0.035 0.04" zaxis="0 1 0"/>
+                  <geom name="wrist" class="arm_collision" type="cylinder" size="0.035 0.04"
+                        zaxis="0 1 0"/>
                   <body name="link7" gravcomp="1">
                     <inertial pos="-0.02 0 0" mass="0.2" diaginertia="0.0002 0.0002 0.0002"/>
                     <joint name="joint7" axis="1 0 0" range="-3.0 3.0" armature="0.02"
                            damping="0.1"/>
                     <geom class="arm_visual" type="cylinder" size="0.03 0.02" pos="-0.02 0 0"
                           zaxis="1 0 0"/>
+                    <geom name="hand" class="arm_collision" type="cylinder" size="0.03 0.02"
+                          pos="-0.02 0 0" zaxis="1 0 0"/>
                     <body name="paddle" pos="-0.04 0 0" gravcomp="1">
                       <inertial pos="-0.1 0 0" mass="0.17" diaginertia="0.0003 0.0006 0.0009"/>
                       <geom name="paddle_handle" class="arm_collision" type="capsule"

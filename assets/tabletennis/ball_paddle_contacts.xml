@@ -5,6 +5,10 @@
   ball-paddle "-1e6 -120": restitution ~0.80 over impact speeds of 3-12 m/s (rubber); high
   friction. The distance sensor gives the signed ball-blade distance (capped at 1 m) for the
   minimum ball-paddle distance of every episode.
+  Face or rim: the contact sensor ball_paddle also reports the normal of the deepest ball-blade
+  contact, and paddle_axis the blade's axis (site paddle_center's z); a touch whose normal is
+  within outcomes.FACE_ANGLE of the axis is the face's (a legal hit), any other the rim's
+  (ROBOT_TOUCH).
 -->
 <mujoco model="ball_paddle_contacts">
   <contact>
@@ -14,7 +18,9 @@
   </contact>
 
   <sensor>
-    <contact name="ball_paddle" geom1="ball" geom2="paddle_blade" data="found"/>
+    <contact name="ball_paddle" geom1="ball" geom2="paddle_blade" data="found normal" num="1"
+      reduce="mindist"/>
+    <framezaxis name="paddle_axis" objtype="site" objname="paddle_center"/>
     <distance name="ball_paddle_distance" geom1="ball" geom2="paddle_blade" cutoff="1"/>
   </sensor>
 </mujoco>

@@ -6,7 +6,8 @@
   each with a stiff position servo; gravity compensated; 1 kg, about the effective mass of a
   hand-held bat at the hit. The blade (paddle_blade) and site paddle_center are as on the arm:
   the site's z axis is the blade normal. Controls: the 6 joint targets (px py pz yaw pitch roll).
-  Sensors: those of scene.xml, with arm_table/arm_net for the paddle.
+  Sensors: those of scene.xml, with arm_table/arm_net/ball_robot for the paddle (whose only
+  geom is the blade: its rim touches are ROBOT_TOUCH, from the ball_paddle normal).
 -->
 <mujoco model="tabletennis_paddle">
   <include file="options.xml"/>
@@ -59,6 +60,7 @@
   <sensor>
     <contact name="arm_table" subtree1="paddle_mount" body2="table" data="found"/>
     <contact name="arm_net" subtree1="paddle_mount" geom2="net" data="found"/>
+    <contact name="ball_robot" geom1="ball" subtree2="paddle_mount" data="found"/>
   </sensor>
 
   <keyframe>

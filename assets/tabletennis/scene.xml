@@ -3,10 +3,13 @@
 
   Parts: options.xml (timestep, integrator, air), table.xml, ball.xml, arm.xml (the robot, owned
   with tabletennis/arm.py), ball_table_contacts.xml and ball_paddle_contacts.xml (calibrated ball
-  contacts and their sensors). This file adds the sensors for arm collisions and the keyframe.
+  contacts and their sensors), ball_robot_contacts.xml (the ball against the rest of the robot).
+  This file adds the sensors for arm collisions and ball-robot contacts and the keyframe.
 
   Sensors (sensordata, read by name in tabletennis/outcomes.py): ball_own, ball_opponent,
-  ball_net, ball_floor, ball_pos, clock, ball_paddle, ball_paddle_distance, arm_table, arm_net.
+  ball_net, ball_floor, ball_pos, clock, ball_paddle (count and normal), paddle_axis,
+  ball_paddle_distance, arm_table, arm_net, ball_robot (the ball's contacts with the whole robot,
+  the blade's included).
   The keyframe "home": the arm at tabletennis.arm.HOME_QPOS at rest (ctrl holds it), the ball at
   rest on the opponent's half.
 -->
@@ -17,10 +20,12 @@
   <include file="ball.xml"/>
   <include file="ball_table_contacts.xml"/>
   <include file="ball_paddle_contacts.xml"/>
+  <include file="ball_robot_contacts.xml"/>
 
   <sensor>
     <contact name="arm_table" subtree1="link1" body2="table" data="found"/>
     <contact name="arm_net" subtree1="link1" geom2="net" data="found"/>
+    <contact name="ball_robot" geom1="ball" subtree2="arm_base" data="found"/>
   </sensor>
 
   <keyframe>

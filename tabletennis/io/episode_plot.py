@@ -36,6 +36,7 @@ OUTCOME_COLOURS = {
     "ARM_COLLISION": "#e377c2",
     "INVALID": "#17becf",
     "TIMEOUT": "#bcbd22",
+    "ROBOT_TOUCH": "#393b79",
 }
 _OTHER_COLOURS = ("#1f77b4", "#aec7e8", "#ffbb78", "#98df8a")
 

@@ -24,6 +24,8 @@ PADDLE_BODY = "paddle"
 PADDLE_GEOM = "paddle_blade"
 PADDLE_SITE = "paddle_center"
 PADDLE_RADIUS = 0.075  # m, blade radius
+#: The geom group of the robot's collision geoms (classes arm_collision and arm_static, arm.xml).
+COLLISION_GROUP = 3
 
 #: Joint position limits (rad), rows (low, high) per joint, as in arm.xml.
 JOINT_LIMITS = np.array(
@@ -83,8 +85,10 @@ def _collision_chain() -> tuple:
     Returns ``(base, links, geoms)``: the base position; per body of the chain its offset in
     the parent frame and the index (0, 1, 2) of its joint's axis (every body of the arm has its
     parent's orientation at q = 0 and a hinge at its origin about x, y or z, which this
-    checks); per collision geom its body's index in the chain, centre offset, local axis,
-    half-length (0: not a capsule) and radius (a capsule's, or the bounding sphere's).
+    checks); per collision geom its body's index in the chain (-1: the static base, its
+    pedestal and mount), centre offset, local axis, half-length (0: not a capsule) and radius
+    (a capsule's, or the bounding sphere's). The collision geoms are those of group
+    ``COLLISION_GROUP``: they cover every visual geom of the robot.
     """
     model = arm_model()
     chain = [model.body(name).id for name in LINK_NAMES]
@@ -106,10 +110,9 @@ def _collision_chain() -> tuple:
         links.append((model.body_pos[body].copy(), axis))
     order = chain + [paddle]
     geoms = []
-    for g in range(model.ngeom):
-        if model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0:
-            continue
-        k = order.index(int(model.geom_bodyid[g]))
+    for g in _collision_geoms():
+        body = int(model.geom_bodyid[g])
+        k = order.index(body) if body in order else -1
         mat = np.empty(9)
         mujoco.mju_quat2Mat(mat, model.geom_quat[g])
         local_z = mat.reshape(3, 3)[:, 2]
@@ -129,7 +132,7 @@ def arm_reach() -> float:
     """
     _, links, geoms = _collision_chain()
     offsets = np.cumsum([np.linalg.norm(pos) for pos, _ in links])
-    return float(max(offsets[k] + np.linalg.norm(pos) + half + radius
+    return float(max((offsets[k] if k >= 0 else 0.0) + np.linalg.norm(pos) + half + radius
                      for k, pos, _, half, radius in geoms))  # fmt: skip
 
 
@@ -166,7 +169,7 @@ def _frames(q: np.ndarray) -> list[tuple[np.ndarray, list[np.ndarray]]]:
 def blade_centre(q: np.ndarray) -> tuple[np.ndarray, float]:
     """The paddle blade's centre (..., 3) at joint angles q (..., 7) and its bounding radius.
 
-    The ball touches the arm only through the blade (the scene's one ball-arm contact pair).
+    The blade is the one part of the robot that may touch the ball (with its face).
     """
     _, _, geoms = _collision_chain()
     q = np.asarray(q, dtype=float)
@@ -177,10 +180,15 @@ def blade_centre(q: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 @functools.cache
-def _blade_index() -> int:
+def _collision_geoms() -> tuple[int, ...]:
+    """The ids of the robot's collision geoms (group ``COLLISION_GROUP``) in ``arm_model()``."""
     model = arm_model()
-    collide = [g for g in range(model.ngeom) if model.geom_contype[g] or model.geom_conaffinity[g]]
-    return collide.index(model.geom(PADDLE_GEOM).id)
+    return tuple(g for g in range(model.ngeom) if model.geom_group[g] == COLLISION_GROUP)
+
+
+@functools.cache
+def _blade_index() -> int:
+    return _collision_geoms().index(arm_model().geom(PADDLE_GEOM).id)
 
 
 def _sphere_columns(
@@ -189,14 +197,16 @@ def _sphere_columns(
     """The covering spheres of ``collision_spheres`` as (centre (3, M), radius, reach), q (M, 7).
 
     ``reach`` bounds the distance of the sphere's points from the base in any configuration;
-    spheres for which ``skip(reach)`` is true are left out (their centre is None).
-
+    spheres for which ``skip(reach)`` is true are left out (their centre is None). The static
+    geoms of the base (pedestal, mount) are not among them (``static_capsules``).
     """
     _, links, geoms = _collision_chain()
     frames = _frames(q)
     chain = np.cumsum([np.linalg.norm(offset) for offset, _ in links])
     spheres = []
     for k, offset, local_z, half, radius in geoms:
+        if k < 0:
+            continue
         p, r = frames[k]
         centre = p + sum(r[i] * offset[i] for i in range(3) if offset[i] != 0)
         if half > 0:
@@ -213,8 +223,49 @@ def _sphere_columns(
     return spheres
 
 
+@functools.cache
+def static_capsules() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The robot's static collision geoms (pedestal, mount) as world capsules.
+
+    Returns:
+        ``(a, b, radii)``: (C, 3) and (C, 3) the ends of each capsule's segment (equal for a
+        sphere; any other geom by its bounding sphere) and (C,) their radii.
+    """
+    base, _, geoms = _collision_chain()
+    ends, radii = [], []
+    for k, offset, local_z, half, radius in geoms:
+        if k >= 0:
+            continue
+        ends.append((base + offset - half * local_z, base + offset + half * local_z))
+        radii.append(radius)
+    a, b = (np.array([e[i] for e in ends]).reshape(-1, 3) for i in (0, 1))
+    for arr in (a, b):
+        arr.setflags(write=False)
+    return a, b, np.array(radii)
+
+
+def robot_gap(points: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """A lower bound (m) of the distance from ``points`` (..., 3) to the robot at ``q`` (..., 7).
+
+    The moving links by their covering spheres (``collision_spheres``), the static pedestal and
+    mount by their capsules (``static_capsules``); negative inside. ``points`` and ``q`` have
+    the same leading shape.
+    """
+    points = np.asarray(points, dtype=float)
+    centres, radii = collision_spheres(q)
+    gap = np.min(np.linalg.norm(points[..., None, :] - centres, axis=-1) - radii, axis=-1)
+    a, b, rs = static_capsules()
+    for i in range(len(rs)):
+        seg = b[i] - a[i]
+        length2 = float(seg @ seg)
+        along = 0.0 if length2 == 0 else np.clip(((points - a[i]) @ seg) / length2, 0.0, 1.0)
+        nearest = a[i] + np.asarray(along)[..., None] * seg
+        gap = np.minimum(gap, np.linalg.norm(points - nearest, axis=-1) - rs[i])
+    return gap
+
+
 def collision_spheres(q: np.ndarray, per_capsule: int = 5) -> tuple[np.ndarray, np.ndarray]:
-    """Spheres that cover the arm's collision geoms at joint angles ``q`` (..., 7).
+    """Spheres that cover the arm's moving collision geoms at joint angles ``q`` (..., 7).
 
     A capsule is covered by ``per_capsule`` spheres along its segment (radius enlarged by half
     their spacing), any other geom by its bounding sphere.

@@ -4,9 +4,9 @@ An episode is labelled from the ordered sequence of the ball's contacts (DESIGN.
 from the contact sensors of the scene at every physics step (``found`` counts, row ``t`` of
 sensordata is the state at time ``t * timestep``):
 
-- The *bounce* is the ball's first contact with anything but the paddle; the *hit* is the first
-  touch of the paddle. A hit is legal when the bounce is on the robot's half (``table_own``) and
-  the hit comes after it and before the ball's next contact.
+- The *bounce* is the ball's first contact with the table, the net or the floor; the *hit* is
+  the first touch of the blade's face. A hit is legal when the bounce is on the robot's half
+  (``table_own``) and the hit comes after it and before the ball's next contact.
 - ``MISS``: no legal hit (the paddle never touched the ball, or touched it only after the ball's
   second contact, i.e. too late).
 - ``INVALID``: the paddle touched the ball before the bounce (a volley, against the rules), or
@@ -21,10 +21,20 @@ sensordata is the state at time ``t * timestep``):
 - ``DOUBLE_TOUCH``: the paddle touches the ball again after the hit and before the landing.
   Touches closer than ``merge_gap`` seconds count as one (a stiff contact can flicker).
 - ``ARM_COLLISION``: the arm or the paddle touches the table or the net at any time.
+- ``ROBOT_TOUCH``: the ball touches the robot anywhere but the blade's face (a link, the hand,
+  the handle, the blade's rim, the pedestal) before its label is final, i.e. at or before the
+  step from which no later contact can change it (the landing or second touch after a legal
+  hit; the step that made a legal hit impossible). A touch after that changes nothing (a
+  returned ball that then hits the robot is still ``RETURNED``; a volley stays ``INVALID``).
+  The blade's touches are told apart by their contact normal at the touch's first step: the
+  face's lies within ``FACE_ANGLE`` of the blade's axis, the rim's does not; a touch
+  (contacts closer than ``merge_gap``) is the face's or the rim's as a whole. Only the face's
+  touches are hits (``hit_time``, double touches).
 
-Precedence: ``INVALID`` > ``ARM_COLLISION`` > ``DOUBLE_TOUCH`` > the rest. Every episode also
-carries the landing point (ball position at the landing, NaN without a landing after a hit), the
-hit time (NaN without a touch) and the minimum ball-blade distance (>= 0).
+Precedence: ``INVALID`` (flagged or unstable) > ``ARM_COLLISION`` > ``ROBOT_TOUCH`` > a volley's
+``INVALID`` > ``DOUBLE_TOUCH`` > the rest (docs/outcomes.md). Every episode also carries the
+landing point (ball position at the landing, NaN without a landing after a hit), the hit time
+(of the first touch of the face, NaN without one) and the minimum ball-blade distance (>= 0).
 """
 
 from __future__ import annotations
@@ -51,6 +61,7 @@ class Outcome(enum.IntEnum):
     ARM_COLLISION = 6
     INVALID = 7
     TIMEOUT = 8
+    ROBOT_TOUCH = 9
 
 
 #: The contact sensors of the scenes, by channel (see assets/tabletennis/*.xml).
@@ -62,10 +73,17 @@ CONTACT_SENSORS = (
     "ball_floor",
     "arm_table",
     "arm_net",
+    "ball_robot",
 )
 BALL_POSITION_SENSOR = "ball_pos"
 PADDLE_DISTANCE_SENSOR = "ball_paddle_distance"
+PADDLE_AXIS_SENSOR = "paddle_axis"
 CLOCK_SENSOR = "clock"
+#: A blade touch is the face's when its contact normal is within this angle (rad) of the blade's
+#: axis at the touch's first step, the rim's otherwise. A sphere on the flat face has its normal
+#: along the axis (0); on the rounded edge the normal turns towards the radial direction, and at
+#: 45 degrees the ball's centre is already 14 mm beyond the face's rim (ball radius 20 mm).
+FACE_ANGLE = np.pi / 4
 
 
 @dataclasses.dataclass(frozen=True)
@@ -161,8 +179,15 @@ def _events(
     floor: np.ndarray,
     timestep: float,
     merge_gap: float,
+    robot: np.ndarray | None = None,
+    face: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
     """The ball's events (step indices, T where none yet) from (N, T) bool contacts.
+
+    ``paddle`` are the ball's contacts with the blade, ``face`` (None: all of them) whether the
+    contact normal at a step is the face's, ``robot`` (None: none) the ball's contacts with the
+    rest of the robot. A blade touch (contacts closer than ``merge_gap`` merged) is the face's
+    when its first step is; the rim's touches count with ``robot``.
 
     Every event at step j depends on the rows up to j only, so on a partly simulated episode
     (rows from some frontier on still False) an event before the frontier is final.
@@ -173,15 +198,37 @@ def _events(
     n, t = paddle.shape
     rows = np.arange(n)
     gap = max(1, round(merge_gap / timestep))
-    touch = _onsets(paddle, gap)
+    onset = _onsets(paddle, gap)
+    if face is None:
+        face_touch, rim = onset, np.zeros_like(paddle)
+    else:
+        # every blade contact belongs to the touch that began last at or before it
+        began = np.maximum.accumulate(np.where(onset, np.arange(t)[None, :], -1), axis=1)
+        from_face = face[rows[:, None], np.maximum(began, 0)] & (began >= 0)
+        face_touch, rim = onset & from_face, paddle & ~from_face
+    touched = rim if robot is None else rim | robot
     own_on, opp_on, net_on, floor_on = (_onsets(a, 1) for a in (own, opponent, net, floor))
     ball_event = own_on | opp_on | net_on | floor_on
     first_event = _first(ball_event)
     second_event = _first(ball_event, first_event)
     bounced_own = (first_event < t) & own_on[rows, np.minimum(first_event, t - 1)]
-    hit = _first(touch)
+    hit = _first(face_touch)
     legal = bounced_own & (hit > first_event) & (hit < second_event)
     hit_at = np.where(legal, hit, t)
+    landing = _first(own_on | opp_on | floor_on, hit_at)
+    second_touch = _first(face_touch, hit_at)
+    # the step from which the ball's label is final: no legal hit can come any more (the
+    # first contact was not the own half, the second came without a hit between, the face
+    # touched at or before the bounce), or after a legal hit it landed or was touched again
+    no_hit = np.minimum.reduce(
+        [
+            np.where(bounced_own, t, first_event),
+            np.where((hit > first_event) & (hit < second_event), t, second_event),
+            np.where(hit <= first_event, hit, t),
+        ]
+    )
+    final = np.where(legal, np.minimum(landing, second_touch), no_hit)
+    robot_touch = _first(touched)
     return {
         "own_on": own_on,
         "opp_on": opp_on,
@@ -194,8 +241,11 @@ def _events(
         "volley": hit < first_event,
         "legal": legal,
         "hit_at": hit_at,
-        "landing": _first(own_on | opp_on | floor_on, hit_at),
-        "second_touch": _first(touch, hit_at),
+        "landing": landing,
+        "second_touch": second_touch,
+        "final": final,
+        "robot_touch": (robot_touch < t) & (robot_touch <= final),
+        "robot_first": robot_touch,
     }
 
 
@@ -207,45 +257,43 @@ def ball_decided(
     floor: np.ndarray,
     frontier: np.ndarray,
     *,
+    robot: np.ndarray | None = None,
+    face: np.ndarray | None = None,
     timestep: float = TIMESTEP,
     merge_gap: float = 0.005,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Whether the ball's part of each label is final, from the rows simulated so far.
 
     Args:
-        paddle: (N, T) ball-paddle contacts, simulated for the rows before ``frontier`` (later
+        paddle: (N, T) ball-blade contacts, simulated for the rows before ``frontier`` (later
             rows False), as ``label_outcomes`` takes them.
         own: (N, T) ball-robot's-half contacts, likewise.
         opponent: (N, T) ball-opponent's-half contacts, likewise.
         net: (N, T) ball-net contacts, likewise.
         floor: (N, T) ball-floor contacts, likewise.
         frontier: (N,) the first row not yet simulated.
+        robot: (N, T) ball contacts with the robot but the blade, likewise (None: none).
+        face: (N, T) the blade contact's normal is the face's, likewise (None: always).
         timestep: seconds per step.
         merge_gap: as in ``label_outcomes``.
 
     Returns:
-        ``(decided, hit_legal)``: (N,) bool, no later contact can change the label (apart from
-        arm collisions, which the caller follows), and (N,) bool, a legal hit is known (its
-        landing may still be to come).
+        ``(decided, hit_legal, by_touch)``: (N,) bool, no later contact can change the label
+        (apart from arm collisions, which the caller follows); (N,) bool, a legal hit is known
+        (its landing may still be to come); (N,) bool, decided only by a touch of the robot
+        (``ROBOT_TOUCH``: the ball may still be near the blade, whose distance goes on).
     """
     paddle, own, opponent, net, floor = (
         np.asarray(a) > 0 for a in (paddle, own, opponent, net, floor)
     )
-    ev = _events(paddle, own, opponent, net, floor, timestep, merge_gap)
+    robot = None if robot is None else np.asarray(robot) > 0
+    face = None if face is None else np.asarray(face) > 0
+    ev = _events(paddle, own, opponent, net, floor, timestep, merge_gap, robot, face)
     f = np.asarray(frontier)
-    first, second, hit = ev["first_event"], ev["second_event"], ev["hit"]
-    known_hit = hit < f
-    # no legal hit can come: the first contact was not the own half, the second contact came
-    # without a hit between them, or the paddle touched at or before the bounce (a volley)
-    no_legal = (
-        ((first < f) & ~ev["bounced_own"])
-        | ((second < f) & ~((hit > first) & (hit < second)))
-        | (known_hit & (hit <= first))
-    )
-    legal = ev["legal"] & known_hit
-    landed = legal & (ev["landing"] < f)
-    doubled = legal & (ev["second_touch"] < f) & (ev["second_touch"] < ev["landing"])
-    return no_legal | landed | doubled, legal
+    # final: the ball's label was decided, or it touched the robot (then or after: unchanged)
+    final = ev["final"] < f
+    touched = ev["robot_first"] < f
+    return final | touched, ev["legal"] & (ev["hit"] < f), touched & ~final
 
 
 def label_outcomes(
@@ -258,6 +306,8 @@ def label_outcomes(
     ball_position: np.ndarray,
     paddle_distance: np.ndarray,
     *,
+    robot: np.ndarray | None = None,
+    face: np.ndarray | None = None,
     timestep: float = TIMESTEP,
     invalid: np.ndarray | None = None,
     merge_gap: float = 0.005,
@@ -265,7 +315,7 @@ def label_outcomes(
     """Label a batch of episodes from their per-step contacts (module docstring: the rules).
 
     Args:
-        paddle: (N, T) ball-paddle contact (bool or contact counts) at every step.
+        paddle: (N, T) ball-blade contact (bool or contact counts) at every step.
         own: (N, T) ball-robot's-half contact.
         opponent: (N, T) ball-opponent's-half contact.
         net: (N, T) ball-net contact.
@@ -273,6 +323,9 @@ def label_outcomes(
         arm: (N, T) contact of the arm or paddle with the table or the net.
         ball_position: (N, T, 3) ball position at every step.
         paddle_distance: (N, T) ball-blade distance at every step.
+        robot: (N, T) ball contact with any part of the robot but the blade (None: none).
+        face: (N, T) whether the blade contact's normal is the face's (``FACE_ANGLE``) at
+            every step (None: every blade contact is the face's).
         timestep: seconds per step (row t is at time t * timestep).
         invalid: (N,) bool, episodes to label ``INVALID`` regardless (unstable, limits).
         merge_gap: touches of the paddle closer than this (s) count as one.
@@ -283,12 +336,14 @@ def label_outcomes(
     paddle, own, opponent, net, floor, arm = (
         np.asarray(a) > 0 for a in (paddle, own, opponent, net, floor, arm)
     )
+    robot = None if robot is None else np.asarray(robot) > 0
+    face = None if face is None else np.asarray(face) > 0
     n, t = paddle.shape
-    ev = _events(paddle, own, opponent, net, floor, timestep, merge_gap)
+    ev = _events(paddle, own, opponent, net, floor, timestep, merge_gap, robot, face)
     rows = np.arange(n)
     own_on, opp_on, floor_on = ev["own_on"], ev["opp_on"], ev["floor_on"]
     volley, legal, landing = ev["volley"], ev["legal"], ev["landing"]
-    hit, second_touch = ev["hit"], ev["second_touch"]
+    hit, second_touch, touched = ev["hit"], ev["second_touch"], ev["robot_touch"]
     landed = legal & (landing < t)
     land_idx = np.minimum(landing, t - 1)
     steps = np.arange(t)[None, :]
@@ -303,8 +358,9 @@ def label_outcomes(
     label[landed & own_on[rows, land_idx] & ~net_after_hit] = Outcome.OWN_HALF
     label[landed & opp_on[rows, land_idx]] = Outcome.RETURNED
     label[legal & (second_touch < landing)] = Outcome.DOUBLE_TOUCH
+    label[touched] = Outcome.ROBOT_TOUCH
     label[arm.any(axis=1)] = Outcome.ARM_COLLISION
-    label[volley] = Outcome.INVALID
+    label[volley & ~touched] = Outcome.INVALID
     if invalid is not None:
         label[np.asarray(invalid, dtype=bool)] = Outcome.INVALID
 
@@ -323,6 +379,7 @@ class SensorLayout:
     ball_position: slice
     paddle_distance: int | None
     clock: int
+    paddle_axis: slice | None = None
 
     @classmethod
     def from_model(cls, model: mujoco.MjModel) -> SensorLayout:
@@ -335,13 +392,20 @@ class SensorLayout:
         contacts = {name: adr(name) for name in CONTACT_SENSORS}
         pos = adr(BALL_POSITION_SENSOR)
         clock = adr(CLOCK_SENSOR)
+        axis = adr(PADDLE_AXIS_SENSOR)
         if pos is None or clock is None:
             raise ValueError("the model lacks the ball_pos or clock sensor")
+        paddle = contacts["ball_paddle"]
+        if paddle is not None and axis is not None:
+            sensor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, "ball_paddle")
+            if model.sensor_dim[sensor] != 4:
+                raise ValueError("the ball_paddle sensor must report data='found normal', num=1")
         return cls(
             contacts={k: v for k, v in contacts.items() if v is not None},
             ball_position=slice(pos, pos + 3),
             paddle_distance=adr(PADDLE_DISTANCE_SENSOR),
             clock=clock,
+            paddle_axis=None if axis is None or paddle is None else slice(axis, axis + 3),
         )
 
     def channel(self, sensordata: np.ndarray, name: str) -> np.ndarray:
@@ -349,6 +413,25 @@ class SensorLayout:
         if name in self.contacts:
             return sensordata[..., self.contacts[name]]
         return np.zeros(sensordata.shape[:-1])
+
+    def robot_contacts(self, sensordata: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The ball's robot contacts: elsewhere than the blade, and the blade's face or rim.
+
+        Returns ``(robot, face)``: (N, T) bool, the ball touches the robot elsewhere than the
+        blade, and the blade contact's normal is within ``FACE_ANGLE`` of the blade's axis.
+        Without the sensors (a scene without a robot) there are no robot contacts and every
+        blade contact is the face's.
+        """
+        shape = sensordata.shape[:-1]
+        blade = self.channel(sensordata, "ball_paddle")
+        robot = (self.channel(sensordata, "ball_robot") - blade) > 0
+        if self.paddle_axis is None:
+            return robot, np.ones(shape, dtype=bool)
+        at = self.contacts["ball_paddle"]
+        normal = sensordata[..., at + 1 : at + 4]
+        axis = sensordata[..., self.paddle_axis]
+        along = np.abs(np.einsum("...i,...i->...", normal, axis))
+        return robot, along >= np.cos(FACE_ANGLE)
 
 
 def unstable_episodes(
@@ -383,6 +466,7 @@ def label_sensordata(
         distance = sensordata[..., layout.paddle_distance]
     ch = layout.channel
     arm = (ch(sensordata, "arm_table") > 0) | (ch(sensordata, "arm_net") > 0)
+    robot, face = layout.robot_contacts(sensordata)
     # Positions of unstable episodes may be garbage; keep the labeller's arithmetic finite.
     position = np.nan_to_num(sensordata[..., layout.ball_position])
     return label_outcomes(
@@ -394,6 +478,8 @@ def label_sensordata(
         arm,
         position,
         np.nan_to_num(distance, nan=np.inf),
+        robot=robot,
+        face=face,
         timestep=timestep,
         invalid=bad,
     )

@@ -33,7 +33,13 @@ import numpy as np
 from mujoco import rollout
 
 from tabletennis.physics import scene
-from tabletennis.physics.arm import arm_base_position, arm_reach
+from tabletennis.physics.arm import (
+    HOME_QPOS,
+    arm_base_position,
+    arm_reach,
+    blade_centre,
+    robot_gap,
+)
 from tabletennis.physics.balls import FLIGHT_STRIDE, BallFlight, BallStates, initial_ball_states
 from tabletennis.physics.constants import BALL_RADIUS, TIMESTEP
 from tabletennis.physics.outcomes import (
@@ -77,10 +83,11 @@ class SimulationResult:
 #: (``run_decisive``; the first full-scene segment reaches the chunk's earliest clear arm, the
 #: first ball-scene one is ``4 *`` its later ones).
 DECISIVE_SEGMENTS = (32, 64)
-#: The ball flies alone only while its centre stays this far (m) beyond the planned blade's
-#: bounding sphere and its own radius: 6x the servos' largest tracking error measured (3 mm)
-#: plus the blade's motion in a step.
-BLADE_MARGIN = 0.02
+#: The ball flies alone only while its surface stays this far (m) from the planned robot (the
+#: covering spheres and capsules of ``arm.robot_gap``): 6x the servos' largest tracking error
+#: measured at the blade (3 mm; the links nearer the base move less) plus the blade's motion in
+#: a step.
+ROBOT_MARGIN = 0.02
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,16 +101,14 @@ class StrokeWindow:
             floor any more (``tabletennis.primitives.strokes.clear_from_step``); never before
             the planned hit.
         skip: (N,) bool, episodes not to simulate at all (flagged ``INVALID`` anyway).
-        blade: ``blade(episodes, steps)``: the planned blade centre (a, L, 3) of the episodes
-            (indices into the N) at ``steps`` (a, L), from ``arm_clear`` on.
-        blade_radius: the blade's bounding radius (m).
+        joints: ``joints(episodes, steps)``: the planned joint angles (a, L, 7) of the
+            episodes (indices into the N) at ``steps`` (a, L), from ``arm_clear`` on.
     """
 
     start: np.ndarray
     arm_clear: np.ndarray
     skip: np.ndarray
-    blade: Callable[[np.ndarray, np.ndarray], np.ndarray]
-    blade_radius: float
+    joints: Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
 def _last_free(busy: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -330,15 +335,16 @@ class BatchSimulator:
 
         - Before ``window.start`` the arm holds home at rest and the ball flies free: the
           full-scene rollout starts there, from the home state and the ball's state in the
-          prediction's ``flight`` (its last contact-free kept state at or before the start; at
-          launch without a flight). The ball's contacts before it come from the flight.
+          prediction's ``flight`` (its last contact-free kept state at or before the start, and
+          before the ball could come within ``ROBOT_MARGIN`` of the robot at home; at launch
+          without a flight). The ball's contacts before it come from the flight.
         - Once the arm's planned path is clear of the table, the net and the floor
           (``window.arm_clear``, never before the planned hit), and the ball is free, more than
-          ``BLADE_MARGIN`` beyond the planned blade and moving away from it, the ball flies on
-          alone in ``ball_scene`` (the arm cannot touch it but with the blade). Its flight is
-          checked against the planned blade wherever it is within the arm's reach
-          (``arm_reach``): should it come within the margin again, the episode goes back to
-          the full scene from where it left it.
+          ``ROBOT_MARGIN`` from every part of the planned robot (``arm.robot_gap``: links,
+          paddle, pedestal) and moving away from it, the ball flies on alone in ``ball_scene``.
+          Its flight is checked against the planned robot wherever it is within the robot's
+          reach (``arm_reach``): should it come within the margin again, the episode goes back
+          to the full scene from where it left it.
         - An episode stops once its label is final (``outcomes.ball_decided``, and the arm
           collided or is clear), or at the horizon.
 
@@ -389,8 +395,7 @@ class BatchSimulator:
                     ctrl,
                     np.asarray(window.start)[sl],
                     np.asarray(window.arm_clear)[sl],
-                    lambda rows, at, lo=start: window.blade(rows + lo, at),
-                    window.blade_radius,
+                    lambda rows, at, lo=start: window.joints(rows + lo, at),
                     None if flight is None else flight.subset(sl),
                     flags[sl],
                 )
@@ -410,8 +415,7 @@ class BatchSimulator:
         ctrl: np.ndarray,
         start: np.ndarray,
         arm_clear: np.ndarray,
-        blade: Callable[[np.ndarray, np.ndarray], np.ndarray],
-        blade_radius: float,
+        joints: Callable[[np.ndarray, np.ndarray], np.ndarray],
         flight: BallFlight | None,
         flags: np.ndarray,
     ) -> tuple[EpisodeOutcomes, np.ndarray]:
@@ -424,11 +428,24 @@ class BatchSimulator:
         # the start: the last contact-free kept flight state at or before the stroke's start
         begin = np.zeros(m, dtype=np.int64)
         full_state = initial_ball_states(self.model, balls)
-        contact = np.zeros((5, m, horizon), dtype=bool)  # paddle, own, opponent, net, floor
+        # paddle, own, opponent, net, floor, robot (but the blade), face (the blade's normal)
+        contact = np.zeros((7, m, horizon), dtype=bool)
+        near = BALL_RADIUS + ROBOT_MARGIN  # a ball closer than this to the robot: full scene
         if flight is not None:
             kept = flight.states.shape[1]
             limit = np.clip(np.asarray(start, dtype=np.int64), 0, horizon - 1) // FLIGHT_STRIDE
-            usable = flight.free & (np.arange(kept)[None, :] <= limit[:, None])
+            # no kept state from where the ball may have come near the robot at home (it moves
+            # less than speed x stride between two of them)
+            home = np.broadcast_to(HOME_QPOS, flight.states.shape[:2] + (7,))
+            with np.errstate(invalid="ignore"):
+                speed = np.linalg.norm(flight.states[..., 7:10], axis=2)
+                clear = robot_gap(flight.states[..., :3], home) > (
+                    near + speed * FLIGHT_STRIDE * TIMESTEP
+                )
+            steps_k = np.arange(kept)[None, :]
+            first_near = np.where(~clear.all(axis=1), np.argmax(~clear, axis=1), kept)
+            limit = np.minimum(limit, first_near - 1)
+            usable = flight.free & (steps_k <= limit[:, None])
             has = usable.any(axis=1)
             j = np.where(has, kept - 1 - np.argmax(usable[:, ::-1], axis=1), 0)
             begin = np.where(has, j * FLIGHT_STRIDE, 0)
@@ -439,7 +456,7 @@ class BatchSimulator:
             )
             before = np.arange(min(horizon, flight.contacts.shape[2]))[None, :] < begin[:, None]
             span = before.shape[1]
-            contact[1:, :, :span] = flight.contacts[:, :, :span].transpose(1, 0, 2) & before
+            contact[1:5, :, :span] = flight.contacts[:, :, :span].transpose(1, 0, 2) & before
         arm = np.zeros((m, horizon), dtype=bool)
         position = np.zeros((m, horizon, 3))
         distance = np.full((m, horizon), np.inf)
@@ -450,8 +467,7 @@ class BatchSimulator:
         frontier = begin.copy()
         ball_state = np.zeros((m, len(ball_cols)))
         base = arm_base_position()
-        near = blade_radius + BALL_RADIUS + BLADE_MARGIN  # closer than this: the full scene
-        reach = arm_reach() + BALL_RADIUS + BLADE_MARGIN
+        reach = arm_reach() + near
         left = np.zeros(m, dtype=np.int64)  # where each ball-alone flight left the full scene
         left_state = np.zeros_like(full_state)
         hold = np.zeros(m, dtype=np.int64)  # no flying alone before this step
@@ -462,6 +478,7 @@ class BatchSimulator:
         grow = {0: max(first, seg_len[0]), 1: 4 * seg_len[1]}
         used = np.zeros(2, dtype=np.int64)
         ball_names = ("ball_own", "ball_opponent", "ball_net", "ball_floor")
+        contacts = slice(0, 6)  # the channels that are contacts (face qualifies the blade's)
         while (phase < 2).any():
             for ph in (0, 1):
                 ids = np.flatnonzero(phase == ph)
@@ -494,6 +511,7 @@ class BatchSimulator:
                 position[ii, jj] = vals[:, lay.ball_position]
                 if ph == 0:
                     contact[0, ii, jj] = lay.channel(vals, "ball_paddle") > 0
+                    contact[5, ii, jj], contact[6, ii, jj] = lay.robot_contacts(vals)
                     arm[ii, jj] = (lay.channel(vals, "arm_table") > 0) | (
                         lay.channel(vals, "arm_net") > 0
                     )
@@ -505,7 +523,7 @@ class BatchSimulator:
                 bad[ids] |= wrong.any(axis=1)
                 frontier[ids] = np.minimum(r + length, horizon)
                 # where each goes on from: its last state whose step had no contact
-                busy = contact[:, ids].any(axis=0) | arm[ids]
+                busy = contact[contacts, ids].any(axis=0) | arm[ids]
                 nxt = _last_free(busy, r, frontier[ids])
                 at = nxt - r - 1  # row of that state in ``states`` (-1: the initial state)
                 got = at >= 0
@@ -516,18 +534,25 @@ class BatchSimulator:
                 restart[ids] = nxt
                 if ph == 1:
                     self._check_flights(
-                        ids, r, left, frontier, position, blade, base, reach, near, horizon,
+                        ids, r, left, frontier, position, joints, base, reach, near, horizon,
                         back=(phase, restart, full_state, left_state, hold, contact, arm,
                               distance),
                     )  # fmt: skip
             active = np.flatnonzero(phase < 2)
             f = frontier[active]
-            decided, _ = ball_decided(*(contact[c, active] for c in range(5)), f)
+            decided, _, by_touch = ball_decided(
+                *(contact[c, active] for c in range(5)),
+                f,
+                robot=contact[5, active],
+                face=contact[6, active],
+            )
             collided = arm[active].any(axis=1)
             arm_done = collided | (f >= arm_clear[active]) | (phase[active] == 1)
+            # a ball that touched the robot goes on until it flies alone (its blade distance)
+            decided &= ~by_touch | (phase[active] == 1)
             finished = bad[active] | (f >= horizon) | (decided & arm_done)
             phase[active[finished]] = 2
-            # full-scene episodes whose arm is done and whose ball is clear of the blade
+            # full-scene episodes whose arm is done and whose ball is clear of the robot
             cand = active[(phase[active] == 0) & ~finished]
             r = restart[cand]
             cand = cand[(collided[np.searchsorted(active, cand)] | (r >= arm_clear[cand]))
@@ -536,10 +561,14 @@ class BatchSimulator:
                 r = restart[cand]
                 s = full_state[cand]
                 p, v = s[:, qpos_idx[:3]], s[:, qvel_idx[:3]]
-                centres = blade(cand, np.stack([r, r + 1], axis=1))
-                gap = p - centres[:, 0]
-                opening = np.einsum("ij,ij->i", gap, v - (centres[:, 1] - centres[:, 0]) / TIMESTEP)
-                go = cand[(np.linalg.norm(gap, axis=1) > near) & (opening > 0)]
+                # clear of the planned robot now, moving away from it (the gap grows) and from
+                # the blade (whose distance the ball-only scene does not measure)
+                q = joints(cand, np.stack([r, r + 1], axis=1))
+                gap = robot_gap(np.stack([p, p + v * TIMESTEP], axis=1), q)
+                centres, _ = blade_centre(q)
+                off = p - centres[:, 0]
+                opening = np.einsum("ij,ij->i", off, v - (centres[:, 1] - centres[:, 0]) / TIMESTEP)
+                go = cand[(gap[:, 0] > near) & (gap[:, 1] > gap[:, 0]) & (opening > 0)]
                 left[go] = restart[go]
                 left_state[go] = full_state[go]
                 ball_state[go] = full_state[go][:, ball_cols]
@@ -550,13 +579,20 @@ class BatchSimulator:
             arm,
             position,
             distance,
+            robot=contact[5],
+            face=contact[6],
             invalid=bad | flags,
         )
         return outcomes, used
 
     @staticmethod
-    def _check_flights(ids, seg, left, frontier, position, blade, base, reach, near, horizon, back):
-        """Send ball-alone episodes back to the full scene if the ball came near the blade.
+    def _check_flights(
+        ids, seg, left, frontier, position, joints, base, reach, near, horizon, back
+    ):
+        """Send ball-alone episodes back to the full scene if the ball came near the robot.
+
+        ``near``: the closest (m) that the ball's centre may come to the planned robot
+        (``arm.robot_gap`` at ``joints(episodes, steps)``) while it flies alone.
 
         Rows ``seg`` … frontier of the episodes ``ids`` (the last segment) are checked; an
         episode sent back goes on from the state where it left the full scene (its later rows
@@ -575,8 +611,7 @@ class BatchSimulator:
         rows = np.flatnonzero(inside.any(axis=1))
         if not rows.size:
             return
-        centres = blade(ids[rows], at[rows])
-        close = (np.linalg.norm(p[rows] - centres, axis=2) <= near) & inside[rows]
+        close = (robot_gap(p[rows], joints(ids[rows], at[rows])) <= near) & inside[rows]
         hit = close.any(axis=1)
         for k in np.flatnonzero(hit):
             i = ids[rows[k]]
