@@ -83,7 +83,9 @@ def test_thousands_of_serves_bounce_once_and_reach_the_region():
         check_serves(launcher.launch_balls(preset, 2000, 123))
 
 
-@pytest.mark.parametrize("preset", [p for p in launcher.PRESETS if p != "rally"])
+@pytest.mark.parametrize(
+    "preset", [p for p, v in launcher.PRESETS.items() if v.source is None and not v.mixture]
+)
 def test_every_parametric_preset(preset):
     balls = launcher.launch_balls(preset, 20, 3)
     check_serves(balls)
@@ -210,6 +212,17 @@ def test_rally_filter_keeps_the_balls_that_arrive(tmp_path, monkeypatch):
     preset = launcher.LauncherPreset(source=str(path))
     drawn = launcher.launch_balls(preset, 10, 0)
     assert prediction.predict_hitting_plane(drawn).valid.all()
+
+
+def test_mixed_preset_draws_serves_and_real_balls_reproducibly():
+    a = launcher.launch("mixed", 40, 5)
+    b = launcher.launch("mixed", 40, 5)
+    np.testing.assert_array_equal(a.balls.position, b.balls.position)
+    np.testing.assert_array_equal(a.stimulus.time, b.stimulus.time)
+    assert a.stimulus.valid.all()
+    serve = a.balls.position[:, 0] < -1.37  # parametric serves start behind the end line
+    assert 5 < serve.sum() < 35  # both kinds, about half each
+    assert not np.array_equal(a.balls.position, launcher.launch("mixed", 40, 6).balls.position)
 
 
 @pytest.mark.slow
