@@ -1,155 +1,343 @@
-"""The paper's table-tennis experiment: initial gatings × methods × seeds.
+"""The table-tennis studies: the gating learners' learning curves and REPS's convergence map.
 
-For every initial policy (``uniform``, ``distance:T`` for the distance prior with temperature T,
-or a policy file) and every method (REPS variants ``plain``, ``remedy``, ...; the other learners
-``reinforce``, ``enac``, ``thompson`` with their tuned defaults), trains ``--seeds`` runs and
-evaluates the initial and the final gatings on ``--eval-episodes`` fresh episodes (95% Wilson
-intervals pooled over seeds, and a t interval of the seeds' rates). ``--oracle-balls N`` runs the
-selection oracle on N fresh balls and marks it on the figure. Writes DIR/results.json,
-DIR/table_tennis_learning_curves.png (mean ± one standard deviation over seeds against the
-number of episodes) and the runs' folders under DIR/runs/.
+Study ``curves``: every method (``--methods``: REPS ``plain`` and ``remedy`` = null-corrected fit
+plus re-use of the last ``--reuse`` iterations; ``reinforce``, ``enac``, ``thompson``,
+``linucb`` with their tuned defaults) from the uniform gating on every launcher
+(``--launchers``), ``--seeds`` runs of ``--iterations`` × ``--episodes-per-iteration``; the final
+gating of every run is evaluated on ``--eval-episodes`` fresh episodes (seed
+``EVAL_SEED + seed``, the same balls for every method); 95% t intervals over the seeds and pooled
+Wilson intervals. Figure: one panel per launcher, mean ± one standard deviation over seeds
+against the number of episodes, the final evaluations as error bars, the oracle dashed.
 
-    python scripts/reproduce_table_tennis.py --seeds 3 --iterations 30 --out runs/tt
-    python scripts/reproduce_table_tennis.py --quick --out runs/tt-quick   # ~4,600 episodes
+Study ``map``: plain REPS and the remedy (``--map-variants``), final success (fresh episodes,
+``--map-eval-episodes``) and final entropy (mean over ``ENTROPY_BALLS`` fixed stimuli) against
+ε (``--map-epsilons``) × episodes per iteration (``--map-episodes``) × initial gating
+(``--map-inits``), on every launcher; every cell trains for the same ``--map-budget`` episodes
+(budget // M iterations), ``--map-seeds`` seeds. Figures: one per launcher × variant, a row per
+initial gating (with its measured start rate), success and entropy heat maps.
 
-``--quick`` compares every method from the uniform gating with a small budget; it is a smoke
-test of the comparison, not the study (5 seeds, rally and default, the convergence map).
+Initial gatings: ``uniform``; ``distance:T`` (the distance prior at temperature T m²);
+``distance@R`` (the distance prior at the temperature whose expected success on the oracle's
+balls is closest to R); ``poor@R`` (a deliberately poor, confident prior: the distance prior at
+T = 0.01 centred on the wrong primitives, those nearest the ball's hitting point shifted
+sideways by d, with d chosen so that its expected success on the oracle's balls is closest to
+R). The expected success of a gating on the oracle's balls is exact, Σ_k π(k | s_n) returned(n,
+k) averaged over the balls, from the oracle's outcome matrix (no further simulation); each
+initial gating's start rate is then measured on fresh episodes. The oracle (every primitive
+against each of ``--oracle-balls`` fixed balls) runs once per launcher.
+
+    python scripts/reproduce_table_tennis.py --quick --out runs/tt-quick      # a few minutes
+    python scripts/reproduce_table_tennis.py --study curves --seeds 5 --out runs/tt16
+    python scripts/reproduce_table_tennis.py --study map --out runs/tt16
+
+Files in DIR: ``library.json`` (the snapshot every run uses), ``oracle/LAUNCHER.json``,
+``inits/LAUNCHER/SPEC.json`` (the calibrated initial gatings), ``runs/KEY/`` (training
+folders), ``jobs/KEY.json`` (each finished job), ``results.json`` (rewritten after every job),
+``curves.png`` and ``convergence_map_LAUNCHER_VARIANT.png``. Every file is written atomically;
+a killed study continues where it stopped when the same command is run again (finished jobs
+are read back, unfinished runs resume from their checkpoints). Jobs run in ``--jobs`` processes,
+each with one ``LocalBackend`` of ``--threads`` simulation threads kept for all its jobs.
 """
 
-import argparse
-import json
+from __future__ import annotations
+
 import os
-import sys
-import time
-from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # BLAS threads only contend with MuJoCo's
 
+import argparse  # noqa: E402
+import functools  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Callable, Iterable  # noqa: E402
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait  # noqa: E402
+from pathlib import Path  # noqa: E402
+
 import numpy as np  # noqa: E402
 from scipy import stats  # noqa: E402
+from tqdm import tqdm  # noqa: E402
 
+from reps.softmax import mean_entropy  # noqa: E402
 from tabletennis.backends import LocalBackend  # noqa: E402
 from tabletennis.evaluation import evaluate, wilson_interval  # noqa: E402
-from tabletennis.io.plots import PAPER_RATES, experiment_curves  # noqa: E402
+from tabletennis.io.files import atomic_write_text  # noqa: E402
+from tabletennis.io.plots import curve_panels, heat_maps  # noqa: E402
 from tabletennis.oracle import oracle  # noqa: E402
-from tabletennis.policy.gating import DEFAULT_TEMPERATURE, initial_policy  # noqa: E402
+from tabletennis.physics.outcomes import Outcome  # noqa: E402
+from tabletennis.policy.features import StimulusFeatures  # noqa: E402
+from tabletennis.policy.gating import (  # noqa: E402
+    DEFAULT_TEMPERATURE,
+    GatingPolicy,
+    distance_prior_weights,
+    initial_policy,
+    library_fingerprint,
+)
 from tabletennis.policy.learners import METHODS  # noqa: E402
-from tabletennis.primitives.library import default_library, load_library  # noqa: E402
+from tabletennis.primitives.library import (  # noqa: E402
+    PrimitiveLibrary,
+    default_library,
+    load_library,
+)
 from tabletennis.stimulus.source import BallSource  # noqa: E402
 from tabletennis.training import TrainingConfig, train  # noqa: E402
 
-EVAL_SEED_OFFSET = 10_000  # evaluation seeds differ from every training seed
+EVAL_SEED = 10_000  # evaluation seeds differ from every training seed
 ORACLE_SEED = 20_000  # the oracle's balls differ from every training and evaluation ball
-#: ``--quick``: every method from the uniform gating, a small budget (explicit flags override).
+ENTROPY_SEED = 30_000  # the fixed stimuli on which final entropies are measured
+ENTROPY_BALLS = 500
+#: The REPS variants (TrainingConfig options; ``remedy`` is the README's remedy).
+VARIANTS = {
+    "plain": lambda a: {},
+    "remedy": lambda a: {"null_correction": True, "reuse": a.reuse},
+    "entropy": lambda a: {"entropy_loss": a.entropy_loss},
+    "null": lambda a: {"null_correction": True},
+    "reuse": lambda a: {"reuse": a.reuse},
+}
+ALL_METHODS = [*VARIANTS, *(m for m in METHODS if m != "reps")]
+#: Grids of the calibrated initial gatings: distance temperatures (m²), lateral shifts (m).
+TEMPERATURE_GRID = np.geomspace(1e-3, 10.0, 81)
+SHIFT_GRID = np.linspace(-1.5, 1.5, 121)
+#: ``--quick``: both studies, a small budget (explicit flags override).
 QUICK = dict(
-    inits=["uniform"],
-    methods=["plain", "remedy", "reinforce", "enac", "thompson"],
-    seeds=2,
-    iterations=3,
-    episodes_per_iteration=80,
-    eval_episodes=150,
-    oracle_balls=16,
+    launchers=["default", "rally"],
+    seeds=1,
+    iterations=2,
+    episodes_per_iteration=40,
+    eval_episodes=100,
+    oracle_balls=8,
+    map_epsilons=[0.5, 2.0],
+    map_episodes=[20, 40],
+    map_budget=80,
+    map_inits=["uniform", "poor@0.24"],
+    map_seeds=1,
+    map_eval_episodes=60,
 )
 
 
-def parse_init(spec: str) -> tuple[str, float]:
-    name, _, temp = spec.partition(":")
-    return name, float(temp) if temp else DEFAULT_TEMPERATURE
+# ---------------------------------------------------------------------------------------------
+# Workers: one backend per process, kept for all its jobs
+# ---------------------------------------------------------------------------------------------
+
+_THREADS: int | None = None
 
 
-def method_options(method: str, args: argparse.Namespace) -> dict:
-    if method in METHODS and method != "reps":
-        return {"method": method}  # another learner, with its tuned meta-parameters
-    if method == "plain":
-        return {}
-    if method == "entropy":
-        return {"entropy_loss": args.entropy_loss}
-    if method == "reuse":
-        return {"reuse": args.reuse}
-    if method == "null":
-        return {"null_correction": True}
-    if method == "remedy":
-        return {"null_correction": True, "reuse": args.reuse}
-    if method == "remedy+entropy":
-        return {"null_correction": True, "reuse": args.reuse, "entropy_loss": args.entropy_loss}
-    raise ValueError(
-        f"unknown method {method!r} (plain, entropy, reuse, null, remedy, ..., reinforce, enac, "
-        "thompson)"
-    )
+def _init_worker(threads: int | None) -> None:
+    global _THREADS
+    _THREADS = threads
 
 
-def one_run(job: dict) -> dict:
-    config = TrainingConfig(**job["config"])
-    backend = LocalBackend(job["threads"])
+@functools.cache
+def _backend() -> LocalBackend:
+    return LocalBackend(_THREADS)
+
+
+@functools.cache
+def _library(path: str) -> PrimitiveLibrary:
+    return load_library(path)
+
+
+def oracle_balls(launcher: str, n: int):
+    """The oracle's fixed balls of a launcher (``IncomingBalls``)."""
+    return BallSource(launcher).draw(0, n, np.random.default_rng([ORACLE_SEED, 0]))
+
+
+@functools.cache
+def entropy_stimuli(launcher: str):
+    """The fixed stimuli on which a final gating's mean entropy is measured."""
+    rng = np.random.default_rng([ENTROPY_SEED, 0])
+    return BallSource(launcher).draw(0, ENTROPY_BALLS, rng).stimulus
+
+
+def gating_entropy(policy: GatingPolicy, launcher: str) -> float:
+    """Mean entropy (nats) of a gating over the launcher's fixed stimuli."""
+    return mean_entropy(policy.log_probabilities(entropy_stimuli(launcher)))
+
+
+def run_job(job: dict) -> dict:
+    """Run one job ('oracle', 'initial' or 'train') on this process's backend."""
+    library = _library(job["library_file"])
+    launcher = job["launcher"]
     t0 = time.perf_counter()
-    result = train(config, backend=backend)
-    seconds = time.perf_counter() - t0
-    library = load_library(config.library_file)
-    source = BallSource(config.launcher)
+    if job["kind"] == "oracle":
+        incoming = oracle_balls(launcher, job["balls"])
+        res = oracle(
+            library, incoming.balls, stimulus=incoming.stimulus, generalize=True, backend=_backend()
+        )
+        n = res.stimuli
+        returned = res.labels == Outcome.RETURNED
+        return (
+            job
+            | res.to_dict()
+            | {
+                "ci95": list(wilson_interval(int(returned.any(axis=1).sum()), n)),
+                "returned": returned.astype(int).tolist(),
+                "seconds": time.perf_counter() - t0,
+            }
+        )
+    if job["kind"] == "initial":
+        name, temperature = job["init"]
+        policy = initial_policy(name, library, temperature=temperature)
+        res = evaluate(
+            policy,
+            episodes=job["eval_episodes"],
+            library=library,
+            source=BallSource(launcher),
+            seed=EVAL_SEED,
+            backend=_backend(),
+        )
+        return job | {
+            "initial": res.to_dict(),
+            "entropy": gating_entropy(policy, launcher),
+            "seconds": time.perf_counter() - t0,
+        }
+    out = Path(job["config"]["out"])
+    config = TrainingConfig(**job["config"], resume=(out / "checkpoint.json").exists())
+    result = train(config, library=library, backend=_backend())
+    train_seconds = time.perf_counter() - t0
     final = evaluate(
         result.policy,
         episodes=job["eval_episodes"],
         library=library,
-        source=source,
-        seed=EVAL_SEED_OFFSET + config.seed,
-        backend=backend,
+        source=BallSource(launcher),
+        seed=EVAL_SEED + config.seed,
+        backend=_backend(),
     )
-    greedy = None
-    if job["greedy_eval"]:
-        greedy = evaluate(
-            result.policy,
-            episodes=job["eval_episodes"],
-            library=library,
-            source=source,
-            seed=EVAL_SEED_OFFSET + config.seed,
-            backend=backend,
-            greedy=True,
-        ).to_dict()
-    return {
-        "key": job["key"],
-        "seed": config.seed,
-        "final_greedy": greedy,
+    return job | {
         "curve": [m["success_rate"] for m in result.metrics],
         "entropy": [m["entropy"] for m in result.metrics],
         "gating_kl": [m["gating_kl"] for m in result.metrics],
         "final": final.to_dict(),
-        "train_seconds": seconds,
-        "seconds_per_iteration": seconds / config.iterations,
+        "final_entropy": gating_entropy(result.policy, launcher),
+        "train_seconds": train_seconds,
+        "seconds": time.perf_counter() - t0,
+        "episodes_trained": config.iterations * config.episodes_per_iteration,
     }
 
 
-def initial_evaluation(job: dict) -> dict:
-    name, temperature = parse_init(job["init"])
-    backend = LocalBackend(job["threads"])
-    library = load_library(job["library_file"])
-    policy = initial_policy(name, library, temperature=temperature)
-    res = evaluate(
-        policy,
-        episodes=job["eval_episodes"],
-        library=library,
-        source=BallSource(job["launcher"]),
-        seed=EVAL_SEED_OFFSET,
-        backend=backend,
+def run_all(jobs: list[dict], out: Path, args: argparse.Namespace, after: Callable) -> list:
+    """Run the jobs not finished yet, writing each result to out/jobs/KEY.json as it ends."""
+    done = {j["key"]: _read_job(out, j["key"]) for j in jobs}
+    todo = [j for j in jobs if done[j["key"]] is None]
+    bar = tqdm(
+        total=sum(j["cost"] for j in todo),
+        unit="episode",
+        file=sys.stderr,
+        desc=f"{len(todo)} of {len(jobs)} jobs",
+        smoothing=0.05,
     )
-    return {"key": job["init"], "initial": res.to_dict()}
+
+    def finished(result: dict) -> None:
+        atomic_write_text(out / "jobs" / f"{result['key']}.json", json.dumps(result) + "\n")
+        done[result["key"]] = result
+        bar.update(result["cost"])
+        rate = result.get("final", result.get("initial", result)).get("success_rate")
+        bar.set_postfix_str(f"{result['key']}: {rate:.3f}")
+        after()
+
+    if args.jobs <= 1:
+        _init_worker(args.threads)
+        for job in todo:
+            finished(run_job(job))
+    else:
+        with ProcessPoolExecutor(
+            args.jobs, initializer=_init_worker, initargs=(args.threads,)
+        ) as pool:
+            pending = {pool.submit(run_job, j) for j in todo}
+            while pending:
+                complete, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for future in complete:
+                    finished(future.result())
+    bar.close()
+    return [done[j["key"]] for j in jobs]
 
 
-def oracle_evaluation(job: dict) -> dict:
-    """The selection oracle (best primitive per ball) on fresh balls of the launcher."""
-    library = load_library(job["library_file"])
-    incoming = BallSource(job["launcher"]).draw(
-        0, job["balls"], np.random.default_rng([ORACLE_SEED, 0])
-    )
-    res = oracle(
-        library,
-        incoming.balls,
-        stimulus=incoming.stimulus,
-        generalize=True,
-        backend=LocalBackend(job["threads"]),
-    )
-    return res.to_dict() | {"ci95": list(wilson_interval(round(res.success_rate * res.stimuli),
-                                                          res.stimuli))}  # fmt: skip
+def _read_job(out: Path, key: str) -> dict | None:
+    path = out / "jobs" / f"{key}.json"
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+# ---------------------------------------------------------------------------------------------
+# Initial gatings
+# ---------------------------------------------------------------------------------------------
+
+
+def expected_success(policy: GatingPolicy, stimulus, returned: np.ndarray) -> float:
+    """The exact expected success of a gating on the oracle's balls: mean Σ_k π(k | s) R(n, k)."""
+    return float(np.mean(np.sum(policy.probabilities(stimulus) * returned, axis=1)))
+
+
+def shifted_prior(library: PrimitiveLibrary, shift: float) -> GatingPolicy:
+    """The distance prior (T = 0.01) choosing the primitives nearest the hitting point + shift·ŷ."""
+    features = StimulusFeatures()
+    hitting = np.asarray(library.hitting_points, dtype=float).reshape(-1, 3) - [0.0, shift, 0.0]
+    W = distance_prior_weights(hitting, features, DEFAULT_TEMPERATURE)
+    return GatingPolicy(W, features, library_fingerprint(library), f"poor(shift={shift:+.3f} m)")
+
+
+def calibrate(
+    make: Callable[[float], GatingPolicy], grid: Iterable[float], target: float, stimulus, returned
+) -> tuple[float, float]:
+    """The grid value whose gating's expected success is closest to ``target`` (and that rate)."""
+    rates = [(abs(expected_success(make(x), stimulus, returned) - target), abs(x), x) for x in grid]
+    _, _, best = min(rates)
+    return float(best), expected_success(make(best), stimulus, returned)
+
+
+def resolve_init(
+    spec: str, launcher: str, library: PrimitiveLibrary, oracle_result: dict, out: Path
+) -> dict:
+    """The TrainingConfig ``init``/``temperature`` of an initial-gating spec on a launcher."""
+    incoming = oracle_balls(launcher, oracle_result["stimuli"])
+    returned = np.asarray(oracle_result["returned"], dtype=float)
+    if spec == "uniform":
+        policy = initial_policy("uniform", library)
+        return {
+            "init": "uniform",
+            "temperature": DEFAULT_TEMPERATURE,
+            "parameter": None,
+            "expected": expected_success(policy, incoming.stimulus, returned),
+        }
+    name, sep, value = spec.partition(":")
+    if name == "distance" and sep:
+        policy = initial_policy("distance", library, temperature=float(value))
+        return {
+            "init": "distance",
+            "temperature": float(value),
+            "parameter": float(value),
+            "expected": expected_success(policy, incoming.stimulus, returned),
+        }
+    name, sep, target = spec.partition("@")
+    if name == "distance" and sep:
+
+        def make(t: float) -> GatingPolicy:
+            return initial_policy("distance", library, temperature=t)
+
+        grid = TEMPERATURE_GRID
+    elif name == "poor" and sep:
+
+        def make(d: float) -> GatingPolicy:
+            return shifted_prior(library, d)
+
+        grid = SHIFT_GRID
+    else:
+        raise SystemExit(
+            f"unknown initial gating {spec!r}: uniform, distance:T, distance@R, poor@R"
+        )
+    parameter, rate = calibrate(make, grid, float(target), incoming.stimulus, returned)
+    path = out / "inits" / launcher / f"{spec.replace('@', '_at_')}.json"
+    make(parameter).save(path)
+    return {
+        "init": str(path),
+        "temperature": DEFAULT_TEMPERATURE,
+        "parameter": parameter,
+        "expected": rate,
+    }
+
+
+# ---------------------------------------------------------------------------------------------
+# Results
+# ---------------------------------------------------------------------------------------------
 
 
 def seed_interval(values: list[float]) -> list[float]:
@@ -161,152 +349,373 @@ def seed_interval(values: list[float]) -> list[float]:
     return [float(x.mean() - half), float(x.mean() + half)]
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--inits", nargs="+", default=["uniform", "distance:0.01"])
-    parser.add_argument("--methods", nargs="+", default=["plain", "remedy"])
-    parser.add_argument("--seeds", type=int, default=3)
-    parser.add_argument("--iterations", type=int, default=30)
-    parser.add_argument("--episodes-per-iteration", type=int, default=400)
-    parser.add_argument("--epsilon", type=float, default=0.5)
-    parser.add_argument("--entropy-loss", type=float, default=0.1)
-    parser.add_argument("--reuse", type=int, default=2)
-    parser.add_argument("--eval-episodes", type=int, default=4000)
-    parser.add_argument("--library", type=Path, help="library file (default: the packaged one)")
-    parser.add_argument("--greedy-eval", action="store_true", help="also evaluate greedily")
-    parser.add_argument("--oracle", type=float, default=None, help="oracle success rate, if known")
-    parser.add_argument("--oracle-balls", type=int, default=0, help="run the oracle on N balls")
-    parser.add_argument("--launcher", default="default", help="launcher preset of the balls")
-    parser.add_argument("--quick", action="store_true", help="every method, a small budget")
-    parser.add_argument("--jobs", type=int, default=1, help="runs in parallel processes")
-    parser.add_argument("--threads", type=int, default=None, help="simulation threads per run")
-    parser.add_argument("--out", type=Path, required=True)
-    if "--quick" in sys.argv[1:]:
-        parser.set_defaults(**QUICK)
-    args = parser.parse_args()
-    threads = args.threads or max(1, (os.cpu_count() or 1) // args.jobs)
-    # a snapshot of the library, so that every run and evaluation uses the same primitives
-    library_file = args.out / "library.json"
-    if not library_file.exists():
-        args.out.mkdir(parents=True, exist_ok=True)
-        (load_library(args.library) if args.library else default_library()).save(library_file)
-    library_file = str(library_file)
-
-    jobs = []
-    for init in args.inits:
-        name, temperature = parse_init(init)
-        for method in args.methods:
-            for seed in range(args.seeds):
-                folder = args.out / "runs" / f"{init.replace(':', '-')}_{method}_s{seed}"
-                config = dict(
-                    init=name,
-                    temperature=temperature,
-                    iterations=args.iterations,
-                    episodes_per_iteration=args.episodes_per_iteration,
-                    epsilon=args.epsilon,
-                    seed=seed,
-                    launcher=args.launcher,
-                    out=str(folder),
-                    resume=True,
-                    library_file=library_file,
-                    **method_options(method, args),
-                )
-                jobs.append(
-                    {
-                        "key": [init, method],
-                        "config": config,
-                        "threads": threads,
-                        "eval_episodes": args.eval_episodes,
-                        "greedy_eval": args.greedy_eval,
-                    }
-                )
-    init_jobs = [
-        {
-            "init": i,
-            "threads": threads,
-            "eval_episodes": args.eval_episodes,
-            "library_file": library_file,
-            "launcher": args.launcher,
-        }
-        for i in args.inits
-    ]
-    oracle_job = {
-        "balls": args.oracle_balls,
-        "library_file": library_file,
-        "launcher": args.launcher,
-        "threads": threads,
+def summarize_runs(runs: list[dict]) -> dict:
+    """Final rates of a group of seeds: per seed, mean with t interval, pooled with Wilson."""
+    finals = [r["final"] for r in runs]
+    rates = [f["success_rate"] for f in finals]
+    succ, n = sum(f["successes"] for f in finals), sum(f["episodes"] for f in finals)
+    return {
+        "seeds": [r["config"]["seed"] for r in runs],
+        "curves": [r["curve"] for r in runs],
+        "entropy_curves": [r["entropy"] for r in runs],
+        "final_per_seed": rates,
+        "final_mean": float(np.mean(rates)),
+        "final_ci95_over_seeds": seed_interval(rates),
+        "final_pooled": succ / n,
+        "final_ci95_pooled": list(wilson_interval(succ, n)),
+        "final_entropy_per_seed": [r["final_entropy"] for r in runs],
+        "final_entropy": float(np.mean([r["final_entropy"] for r in runs])),
+        "train_seconds": float(np.sum([r["train_seconds"] for r in runs])),
     }
-    t0 = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-        initial = list(pool.map(initial_evaluation, init_jobs))
-        oracle_result = oracle_evaluation(oracle_job) if args.oracle_balls > 0 else None
-        if oracle_result is not None:
-            print(f"oracle {oracle_result['success_rate']:.3f}", file=sys.stderr)
-        runs = []
-        for r in pool.map(one_run, jobs):
-            runs.append(r)
-            print(
-                f"{r['key']} seed {r['seed']}: {r['curve'][0]:.3f} -> "
-                f"{r['final']['success_rate']:.3f} ({r['seconds_per_iteration']:.1f} s/iter)",
-                file=sys.stderr,
-            )
 
-    results: dict = {
+
+def build_results(jobs: list[dict], results: list, args: argparse.Namespace, extra: dict) -> dict:
+    """results.json from the finished jobs (missing ones are left out)."""
+    finished = [r for r in results if r is not None]
+    doc: dict = {
         "settings": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
-        "paper": {k: v for k, v in PAPER_RATES.items()},
-        "oracle": oracle_result["success_rate"] if oracle_result else args.oracle,
-        "oracle_run": oracle_result,
-        "seconds": time.perf_counter() - t0,
-        "library": load_library(library_file).fingerprint,
+        **extra,
+        "jobs_done": len(finished),
+        "jobs": len(jobs),
+        "oracle": {},
         "inits": {},
+        "curves": {},
+        "map": {},
     }
-    curves = {}
-    for ini in initial:
-        results["inits"][ini["key"]] = {"initial": ini["initial"], "methods": {}}
-    for init in args.inits:
-        for method in args.methods:
-            rs = [r for r in runs if r["key"] == [init, method]]
-            finals = [r["final"] for r in rs]
-            succ = sum(f["successes"] for f in finals)
-            n = sum(f["episodes"] for f in finals)
-            results["inits"][init]["methods"][method] = {
-                "curve": np.mean([r["curve"] for r in rs], axis=0).tolist(),
-                "curves": [r["curve"] for r in rs],
-                "entropy": np.mean([r["entropy"] for r in rs], axis=0).tolist(),
-                "final_per_seed": [f["success_rate"] for f in finals],
-                "final_ci95_per_seed": [f["ci95"] for f in finals],
-                "final": succ / n,
-                "final_ci95_pooled": list(wilson_interval(succ, n)),
-                "final_std_over_seeds": float(np.std([f["success_rate"] for f in finals])),
-                "final_ci95_over_seeds": seed_interval([f["success_rate"] for f in finals]),
-                "final_greedy_per_seed": [
-                    r["final_greedy"]["success_rate"] for r in rs if r["final_greedy"]
-                ],
-                "seconds_per_iteration": float(np.mean([r["seconds_per_iteration"] for r in rs])),
+    for r in finished:
+        if r["kind"] == "oracle":
+            doc["oracle"][r["launcher"]] = {
+                k: r[k] for k in ("success_rate", "ci95", "stimuli", "random_rate", "primitives")
             }
-            curves[f"{init} {method}"] = np.array([r["curve"] for r in rs])
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "results.json").write_text(json.dumps(results, indent=1) + "\n")
-    experiment_curves(
-        curves,
-        args.out / "table_tennis_learning_curves.png",
-        ceiling=results["oracle"],
-        title=f"{args.launcher}: gating learners, REPS ε={args.epsilon}, "
-        f"{args.episodes_per_iteration} episodes/iteration",
-        episodes_per_iteration=args.episodes_per_iteration,
-    )
-    print(json.dumps({k: v for k, v in results.items() if k != "inits"}))
-    for init, block in results["inits"].items():
-        print(f"{init}: initial {block['initial']['success_rate']:.3f}")
-        for method, m in block["methods"].items():
-            lo, hi = m["final_ci95_pooled"]
-            slo, shi = m["final_ci95_over_seeds"]
-            print(
-                f"  {method}: final {m['final']:.3f} [{lo:.3f}, {hi:.3f}] (seeds' t interval "
-                f"[{slo:.3f}, {shi:.3f}]) per seed "
-                + ", ".join(f"{x:.3f}" for x in m["final_per_seed"])
+        elif r["kind"] == "initial":
+            doc["inits"].setdefault(r["launcher"], {})[r["spec"]] = {
+                "start": r["initial"]["success_rate"],
+                "start_ci95": r["initial"]["ci95"],
+                "entropy": r["entropy"],
+                **r["calibration"],
+            }
+    groups: dict = {}
+    for r in finished:
+        if r["kind"] == "train":
+            groups.setdefault(tuple(r["group"]), []).append(r)
+    for (study, launcher, *rest), runs in sorted(groups.items()):
+        runs = sorted(runs, key=lambda r: r["config"]["seed"])
+        if study == "curves":
+            doc["curves"].setdefault(launcher, {})[rest[0]] = summarize_runs(runs)
+        else:
+            variant, spec, eps, m = rest
+            cell = summarize_runs(runs) | {"epsilon": eps, "episodes_per_iteration": m}
+            doc["map"].setdefault(launcher, {}).setdefault(variant, {}).setdefault(spec, []).append(
+                cell
             )
+    return doc
+
+
+def write_figures(doc: dict, args: argparse.Namespace, out: Path) -> list[str]:
+    """The curves figure and one convergence map per launcher × variant; returns their paths."""
+    written = []
+    if doc["curves"]:
+        panels = {
+            la: {m: np.array(s["curves"]) for m, s in block.items()}
+            for la, block in doc["curves"].items()
+        }
+        finals = {
+            la: {m: (s["final_mean"], *s["final_ci95_over_seeds"]) for m, s in block.items()}
+            for la, block in doc["curves"].items()
+        }
+        ceilings = {la: doc["oracle"].get(la, {}).get("success_rate") for la in panels}
+        curve_panels(
+            panels,
+            out / "curves.png",
+            ceilings=ceilings,
+            finals=finals,
+            episodes_per_iteration=args.episodes_per_iteration,
+            title=f"uniform start, REPS ε={args.epsilon}; error bars: final gatings on "
+            f"{args.eval_episodes} fresh episodes (95% t over seeds)",
+        )
+        written.append(str(out / "curves.png"))
+    for launcher, variants in doc["map"].items():
+        for variant, inits in variants.items():
+            grids = {}
+            for spec in args.map_inits:
+                cells = inits.get(spec, [])
+                shape = (len(args.map_epsilons), len(args.map_episodes))
+                success, entropy = np.full(shape, np.nan), np.full(shape, np.nan)
+                for c in cells:
+                    i = args.map_epsilons.index(c["epsilon"])
+                    j = args.map_episodes.index(c["episodes_per_iteration"])
+                    success[i, j], entropy[i, j] = c["final_mean"], c["final_entropy"]
+                start = doc["inits"].get(launcher, {}).get(spec, {}).get("start")
+                label = spec if start is None else f"{spec} (start {start:.2f})"
+                grids[label] = {"final success": success, "final entropy (nats)": entropy}
+            path = out / f"convergence_map_{launcher}_{variant}.png"
+            heat_maps(
+                grids,
+                path,
+                x_ticks=args.map_episodes,
+                y_ticks=args.map_epsilons,
+                xlabel="episodes per iteration",
+                ylabel="ε",
+                limits={
+                    "final success": (0.0, 1.0),
+                    "final entropy (nats)": (0.0, float(np.log(doc["primitives"]))),
+                },
+                title=f"{launcher}, {variant} REPS, {args.map_budget} episodes per cell",
+            )
+            written.append(str(path))
+    return written
+
+
+# ---------------------------------------------------------------------------------------------
+# Main
+# ---------------------------------------------------------------------------------------------
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add = parser.add_argument
+    add("--out", type=Path, required=True)
+    add("--study", choices=["curves", "map", "both"], default="both")
+    add("--launchers", nargs="+", default=["default", "rally"])
+    add("--library", type=Path, help="library file (default: the packaged one)")
+    add("--oracle-balls", type=int, default=200, help="the oracle's fixed balls per launcher")
+    add("--epsilon", type=float, default=0.5, help="REPS's ε in the curves study")
+    add("--reuse", type=int, default=2, help="the remedy's re-used iterations")
+    add("--entropy-loss", type=float, default=0.1, help="the 'entropy' variant's bound")
+    curves = parser.add_argument_group("curves study")
+    curves.add_argument(
+        "--methods",
+        nargs="+",
+        choices=ALL_METHODS,
+        default=["plain", "remedy", "reinforce", "enac", "thompson", "linucb"],
+    )
+    curves.add_argument("--seeds", type=int, default=5)
+    curves.add_argument("--iterations", type=int, default=20)
+    curves.add_argument("--episodes-per-iteration", type=int, default=200)
+    curves.add_argument("--eval-episodes", type=int, default=1000)
+    cmap = parser.add_argument_group("convergence map")
+    cmap.add_argument(
+        "--map-variants", nargs="+", choices=list(VARIANTS), default=["plain", "remedy"]
+    )
+    cmap.add_argument("--map-epsilons", nargs="+", type=float, default=[0.1, 0.5, 1.0, 2.0])
+    cmap.add_argument("--map-episodes", nargs="+", type=int, default=[25, 50, 100, 200, 400])
+    cmap.add_argument("--map-budget", type=int, default=2000, help="episodes per cell")
+    cmap.add_argument(
+        "--map-inits", nargs="+", default=["uniform", "distance@0.5", "distance@0.8", "poor@0.24"]
+    )
+    cmap.add_argument("--map-seeds", type=int, default=1)
+    cmap.add_argument("--map-eval-episodes", type=int, default=500)
+    run = parser.add_argument_group("running")
+    run.add_argument("--jobs", type=int, default=1, help="processes, each with its own backend")
+    run.add_argument("--threads", type=int, default=None, help="simulation threads per process")
+    run.add_argument("--quick", action="store_true", help="both studies, a small budget")
+    run.add_argument("--report-only", action="store_true", help="only results and figures")
+    if "--quick" in (sys.argv[1:] if argv is None else argv):
+        parser.set_defaults(**QUICK)
+    args = parser.parse_args(argv)
+    for name in (
+        "oracle_balls",
+        "seeds",
+        "iterations",
+        "episodes_per_iteration",
+        "eval_episodes",
+        "map_budget",
+        "map_seeds",
+        "map_eval_episodes",
+        "jobs",
+    ):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} must be >= 1")
+    if min(args.map_episodes) < 1 or max(args.map_episodes) > args.map_budget:
+        parser.error("every --map-episodes value must be in [1, --map-budget]")
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    out = args.out
+    t0 = time.perf_counter()
+    # a snapshot of the library, so that every run and evaluation uses the same primitives
+    library_file = out / "library.json"
+    if not library_file.exists():
+        (load_library(args.library) if args.library else default_library()).save(library_file)
+    library = _library(str(library_file))
+    common = {"library_file": str(library_file)}
+    studies = ["curves", "map"] if args.study == "both" else [args.study]
+
+    oracle_jobs = [
+        common
+        | {
+            "kind": "oracle",
+            "key": f"oracle_{la}",
+            "launcher": la,
+            "balls": args.oracle_balls,
+            "cost": args.oracle_balls * len(library),
+        }
+        for la in args.launchers
+    ]
+    if args.report_only:
+        done = [_read_job(out, j["key"]) for j in oracle_jobs]
+        if any(r is None for r in done):
+            raise SystemExit(f"--report-only: {out} holds no oracle run for every launcher")
+    else:
+        done = run_all(oracle_jobs, out, args, lambda: None)
+    oracles = {r["launcher"]: r for r in done}
+
+    specs = (["uniform"] if "curves" in studies else []) + (
+        args.map_inits if "map" in studies else []
+    )
+    specs = list(dict.fromkeys(specs))
+    inits = {
+        (la, s): resolve_init(s, la, library, oracles[la], out)
+        for la in args.launchers
+        for s in specs
+    }
+    jobs = list(oracle_jobs)
+    for (la, spec), c in inits.items():
+        jobs.append(
+            common
+            | {
+                "kind": "initial",
+                "key": f"initial_{la}_{_safe(spec)}",
+                "launcher": la,
+                "spec": spec,
+                "init": [c["init"], c["temperature"]],
+                "calibration": {
+                    "parameter": c["parameter"],
+                    "expected_on_oracle_balls": c["expected"],
+                },
+                "eval_episodes": args.eval_episodes,
+                "cost": args.eval_episodes,
+            }
+        )
+
+    def train_job(group: list, key: str, config: dict, eval_episodes: int) -> dict:
+        config = config | {
+            "out": str(out / "runs" / key),
+            "library_file": str(library_file),
+            "launcher": group[1],
+        }
+        cost = config["iterations"] * config["episodes_per_iteration"] + eval_episodes
+        return common | {
+            "kind": "train",
+            "key": key,
+            "group": group,
+            "launcher": group[1],
+            "config": config,
+            "eval_episodes": eval_episodes,
+            "cost": cost,
+        }
+
+    if "curves" in studies:
+        for la in args.launchers:
+            for method in args.methods:
+                options = {"method": method} if method in METHODS else VARIANTS[method](args)
+                for seed in range(args.seeds):
+                    config = {
+                        "init": "uniform",
+                        "iterations": args.iterations,
+                        "episodes_per_iteration": args.episodes_per_iteration,
+                        "epsilon": args.epsilon,
+                        "seed": seed,
+                        **options,
+                    }
+                    jobs.append(
+                        train_job(
+                            ["curves", la, method],
+                            f"curves_{la}_{method}_s{seed}",
+                            config,
+                            args.eval_episodes,
+                        )
+                    )
+    if "map" in studies:
+        for la in args.launchers:
+            for variant in args.map_variants:
+                for spec in args.map_inits:
+                    c = inits[(la, spec)]
+                    for eps in args.map_epsilons:
+                        for m in args.map_episodes:
+                            for seed in range(args.map_seeds):
+                                config = {
+                                    "init": c["init"],
+                                    "temperature": c["temperature"],
+                                    "iterations": args.map_budget // m,
+                                    "episodes_per_iteration": m,
+                                    "epsilon": eps,
+                                    "seed": seed,
+                                    **VARIANTS[variant](args),
+                                }
+                                key = f"map_{la}_{variant}_{_safe(spec)}_e{eps:g}_m{m}_s{seed}"
+                                jobs.append(
+                                    train_job(
+                                        ["map", la, variant, spec, eps, m],
+                                        key,
+                                        config,
+                                        args.map_eval_episodes,
+                                    )
+                                )
+
+    extra = {
+        "library": library.fingerprint,
+        "library_file": str(library_file),
+        "primitives": len(library),
+    }
+
+    def write_results(results: list) -> dict:
+        doc = build_results(jobs, results, args, extra | {"seconds": time.perf_counter() - t0})
+        atomic_write_text(out / "results.json", json.dumps(doc, indent=1) + "\n")
+        return doc
+
+    if args.report_only:
+        results = [_read_job(out, j["key"]) for j in jobs]
+    else:
+        results = run_all(
+            jobs, out, args, lambda: write_results([_read_job(out, j["key"]) for j in jobs])
+        )
+    doc = write_results(results)
+    figures = write_figures(doc, args, out)
+    print(
+        json.dumps(
+            {
+                "jobs_done": doc["jobs_done"],
+                "jobs": doc["jobs"],
+                "seconds": doc["seconds"],
+                "figures": figures,
+            }
+        )
+    )
+    print_summary(doc)
     return 0
+
+
+def _safe(spec: str) -> str:
+    return spec.replace(":", "-").replace("@", "_at_")
+
+
+def print_summary(doc: dict) -> None:
+    """The key numbers on stdout."""
+    for la, o in doc["oracle"].items():
+        print(f"{la}: oracle {o['success_rate']:.3f} on {o['stimuli']} balls")
+        for spec, s in doc["inits"].get(la, {}).items():
+            print(
+                f"  init {spec}: start {s['start']:.3f} (expected on the oracle's balls "
+                f"{s['expected_on_oracle_balls']:.3f}, parameter {s['parameter']}), "
+                f"entropy {s['entropy']:.2f}"
+            )
+        for method, s in doc["curves"].get(la, {}).items():
+            lo, hi = s["final_ci95_over_seeds"]
+            print(
+                f"  {method}: final {s['final_mean']:.3f} [{lo:.3f}, {hi:.3f}] over "
+                f"{len(s['seeds'])} seeds; entropy {s['final_entropy']:.2f}"
+            )
+        for variant, specs in doc["map"].get(la, {}).items():
+            for spec, cells in specs.items():
+                row = ", ".join(
+                    f"ε{c['epsilon']:g}/M{c['episodes_per_iteration']}: "
+                    f"{c['final_mean']:.2f} (H {c['final_entropy']:.2f})"
+                    for c in cells
+                )
+                print(f"  map {variant} {spec}: {row}")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,10 @@
 """Tune the gating learners' meta-parameters on the synthetic contextual bandit of the tests.
 
     python scripts/tune_learners.py --out tabletennis/policy/tuned_learners.json
+    python scripts/tune_learners.py --methods linucb --out tabletennis/policy/tuned_learners.json
+
+``--methods`` tunes only those learners and keeps the other learners' entries of an existing
+record (which must have been made with the same seeds, iterations and episodes).
 
 The bandit is the one of ``tests/test_evaluation.py`` (``FakeLibrary``, ``FakeSource``,
 ``FakeBackend``: 12 primitives, the nearest returns the ball with probability 0.9, the next two
@@ -44,6 +48,11 @@ GRID: dict[str, dict[str, list[float]]] = {
         "prior_precision": [1.0],
         "noise_variance": [0.01, 0.02, 0.05, 0.1, 0.25],
     },
+    "linucb": {
+        "alpha": [0.0, 0.03, 0.1, 0.3, 1.0],
+        "temperature": [0.01, 0.03, 0.1],
+        "ridge": [0.001, 0.01, 0.1, 1.0],
+    },
 }
 #: TrainingConfig field of each tuned meta-parameter.
 FIELDS = {
@@ -54,7 +63,12 @@ FIELDS = {
     ("thompson", "temperature"): "thompson_temperature",
     ("thompson", "prior_precision"): "prior_precision",
     ("thompson", "noise_variance"): "noise_variance",
+    ("linucb", "alpha"): "linucb_alpha",
+    ("linucb", "temperature"): "linucb_temperature",
+    ("linucb", "ridge"): "linucb_ridge",
 }
+#: The settings of a record that its scores depend on (a partial re-tuning must share them).
+RECORD_SETTINGS = ("seeds", "iterations", "episodes_per_iteration", "seed", "init")
 
 
 def curves(method: str, setting: dict, args: argparse.Namespace) -> np.ndarray:
@@ -81,29 +95,41 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--iterations", type=int, default=10)
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--seed", type=int, default=1000, help="differs from the tests' seeds")
+    parser.add_argument("--methods", nargs="+", choices=list(GRID), default=list(GRID))
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
+    settings = {
+        "seeds": args.seeds,
+        "iterations": args.iterations,
+        "episodes_per_iteration": args.episodes,
+        "seed": args.seed,
+        "init": "uniform",
+    }
     scores: dict[str, list[dict]] = {}
+    if set(args.methods) != set(GRID) and args.out.exists():
+        old = json.loads(args.out.read_text())
+        differ = [k for k in RECORD_SETTINGS if old.get(k) != settings[k]]
+        if differ:
+            parser.error(f"{args.out} was tuned with other {', '.join(differ)}: tune every method")
+        scores = {m: e for m, e in old["scores"].items() if m in GRID and m not in args.methods}
     t0 = time.perf_counter()
-    for method, grid in GRID.items():
+    for method in args.methods:
+        grid = GRID[method]
         for values in itertools.product(*grid.values()):
             setting = dict(zip(grid, values, strict=True))
             c = curves(method, setting, args)
             entry = setting | {"score": float(c.mean()), "final": float(c[:, -1].mean())}
             scores.setdefault(method, []).append(entry)
             print(f"{method} {entry} ({time.perf_counter() - t0:.0f} s)", flush=True)
+    scores = {m: scores[m] for m in GRID if m in scores}
     chosen = {m: max(entries, key=lambda e: e["score"]) for m, entries in scores.items()}
-    for m, best in chosen.items():
-        print(f"chosen {m}: {best}")
+    for m in args.methods:
+        print(f"chosen {m}: {chosen[m]}")
     record = {
         "description": "best meta-parameters per gating learner by mean success rate over all "
         "iterations on the synthetic contextual bandit of the tests (scripts/tune_learners.py); "
         "TrainingConfig's defaults read 'chosen' (REPS's epsilon default stays 0.5)",
-        "seeds": args.seeds,
-        "iterations": args.iterations,
-        "episodes_per_iteration": args.episodes,
-        "seed": args.seed,
-        "init": "uniform",
+        **settings,
         "chosen": chosen,
         "scores": scores,
     }

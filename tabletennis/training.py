@@ -3,9 +3,11 @@
 Each iteration plays ``episodes_per_iteration`` episodes with the current gating (batch b of
 iteration k of a run with seed s draws from ``default_rng([s, k, b])``), turns returns into
 rewards (1 for a return), and applies the update of the learner ``method``
-(``tabletennis.policy.learners``: REPS by default, ``reps_gating_update``; REINFORCE, eNAC or
-Thompson sampling; a learner's own random draws come from ``default_rng([s, k, LEARNER_KEY])``
-and its state, e.g. the Thompson posterior, is part of the checkpoint). Optionally
+(``tabletennis.policy.learners``: REPS by default, ``reps_gating_update``; REINFORCE, eNAC,
+Thompson sampling or LinUCB; the batch is played by the learner's ``behaviour`` gating, the
+current gating itself but for LinUCB's bonus; a learner's own random draws come from
+``default_rng([s, k, LEARNER_KEY])`` and its state, e.g. the Thompson posterior, is part of the
+checkpoint). Optionally
 (the remedies for premature convergence) the entropy of the gating may fall by at most
 ``entropy_loss`` nats per update, and the samples of the last ``reuse`` iterations are re-used
 with (truncated) importance weights π_current(a | s) / π_behaviour(a | s).
@@ -62,6 +64,7 @@ from tabletennis.policy.learners import (
     Batch,
     EnacLearner,
     Learner,
+    LinUcbLearner,
     ReinforceLearner,
     RepsLearner,
     ThompsonLearner,
@@ -82,6 +85,7 @@ LEARNER_FIELDS = {
     "reinforce": ("learning_rate", "momentum"),
     "enac": ("natural_step",),
     "thompson": ("thompson_temperature", "prior_precision", "noise_variance"),
+    "linucb": ("linucb_alpha", "linucb_temperature", "linucb_ridge"),
 }
 #: Last entry of the seed key of a learner's own random draws (distinct from any batch index).
 LEARNER_KEY = 2_000_003
@@ -124,6 +128,9 @@ class TrainingConfig:
         thompson_temperature: τ of the Thompson gating softmax(θ̃ φ / τ).
         prior_precision: λ of the Thompson prior N(0, λ⁻¹ I).
         noise_variance: σ² of the Thompson reward model.
+        linucb_alpha: α of the LinUCB bonus α √(φᵀ A⁻¹ φ).
+        linucb_temperature: τ of the played LinUCB gating softmax(UCB score / τ).
+        linucb_ridge: λ of LinUCB's A = λ I + Σ φ φᵀ.
 
     The learners' meta-parameter defaults are ``tuned_default`` values, chosen by
     ``scripts/tune_learners.py`` and recorded in ``tabletennis/policy/tuned_learners.json``.
@@ -217,6 +224,18 @@ class TrainingConfig:
         default=tuned_default("thompson", "noise_variance"),
         metadata=option("thompson: reward noise variance", check="positive"),
     )
+    linucb_alpha: float = field(
+        default=tuned_default("linucb", "alpha"),
+        metadata=option("linucb: width of the confidence bonus", check="non-negative"),
+    )
+    linucb_temperature: float = field(
+        default=tuned_default("linucb", "temperature"),
+        metadata=option("linucb: temperature of the softmax of the UCB scores", check="positive"),
+    )
+    linucb_ridge: float = field(
+        default=tuned_default("linucb", "ridge"),
+        metadata=option("linucb: ridge of the per-primitive regression", check="positive"),
+    )
 
     def __post_init__(self) -> None:
         if not (self.epsilon > 0 and np.isfinite(self.epsilon)):
@@ -252,6 +271,8 @@ class TrainingConfig:
             return ThompsonLearner(
                 self.thompson_temperature, self.prior_precision, self.noise_variance
             )
+        if self.method == "linucb":
+            return LinUcbLearner(self.linucb_alpha, self.linucb_temperature, self.linucb_ridge)
         return RepsLearner(self.epsilon, self.l2, self.entropy_loss, self.null_correction)
 
     @property
@@ -619,7 +640,7 @@ def _train(
         k = state.iteration
         t0 = time.perf_counter()
         played = play_policy(
-            state.policy,
+            learner.behaviour(state.policy, state.learner_state),
             library,
             episodes=config.episodes_per_iteration,
             source=source,

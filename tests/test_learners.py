@@ -12,7 +12,15 @@ from test_training import run
 from reps.bandits import LinearPosterior
 from reps.policy_gradient import reinforce_gradient
 from reps.softmax import log_softmax
-from tabletennis.policy.learners import METHODS, TUNED_PATH, Batch, ReinforceLearner, tuned_default
+from tabletennis.policy.gating import initial_policy
+from tabletennis.policy.learners import (
+    METHODS,
+    TUNED_PATH,
+    Batch,
+    LinUcbLearner,
+    ReinforceLearner,
+    tuned_default,
+)
 from tabletennis.training import TrainingConfig, strip_timings, train
 
 ITERATIONS = 6
@@ -86,13 +94,21 @@ class RecordingBackend(FakeBackend):
         return out
 
 
-def test_thompson_posterior_is_the_regression_on_every_played_sample(tmp_path):
+BAYES = {  # (temperature, prior precision, noise variance) of each posterior learner's config
+    "thompson": ("thompson_temperature", "prior_precision", "noise_variance"),
+    "linucb": ("linucb_temperature", "linucb_ridge", None),  # LinUCB's noise variance is 1
+}
+
+
+@pytest.mark.parametrize("method", list(BAYES))
+def test_posterior_is_the_regression_on_every_played_sample(tmp_path, method):
     """The checkpointed posterior is the conjugate update with all episodes of the run, and
     the learned gating is its mean at the temperature."""
     cfg = TrainingConfig(
-        method="thompson", init="uniform", iterations=3, episodes_per_iteration=200, seed=7,
+        method=method, init="uniform", iterations=3, episodes_per_iteration=200, seed=7,
         out=str(tmp_path / "ts"),
     )  # fmt: skip
+    temperature, precision, noise = (getattr(cfg, k) if k else 1.0 for k in BAYES[method])
     backend = RecordingBackend()
     res = train(cfg, library=FakeLibrary(), backend=backend, source=FakeSource())
     doc = json.loads((tmp_path / "ts" / "checkpoint.json").read_text())
@@ -102,14 +118,53 @@ def test_thompson_posterior_is_the_regression_on_every_played_sample(tmp_path):
     actions = np.concatenate([a for _, a, _ in backend.played])
     rewards = np.concatenate([r for _, _, r in backend.played])
     assert len(rewards) == 600
-    expected = LinearPosterior.prior(np.zeros_like(res.policy.weights), cfg.prior_precision)
-    expected = expected.update(phi, actions, rewards, cfg.noise_variance)
+    expected = LinearPosterior.prior(np.zeros_like(res.policy.weights), precision)
+    expected = expected.update(phi, actions, rewards, noise)
     np.testing.assert_allclose(post.precision, expected.precision, rtol=1e-12)
     np.testing.assert_allclose(post.shift, expected.shift, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(res.policy.weights, post.mean / cfg.thompson_temperature)
+    np.testing.assert_allclose(res.policy.weights, post.mean / temperature)
 
 
-@pytest.mark.parametrize("method", ["reinforce", "thompson"])
+def test_linucb_plays_the_softmax_of_its_upper_confidence_scores():
+    """π(i | s) = softmax((μ_iᵀφ + α √(φᵀ A_i⁻¹ φ)) / τ), computed arm by arm; the first batch is
+    the initial gating's; τ → 0 is LinUCB's argmax; the update's W is μ / τ."""
+    lib = FakeLibrary()
+    rng = np.random.default_rng(3)
+    balls = FakeSource().draw(0, 300, rng).balls
+    stimulus = FakeBalls(balls.position, balls.velocity, balls.valid, balls.luck)
+    start = initial_policy("distance", lib, temperature=0.05)
+    learner = LinUcbLearner(alpha=0.7, temperature=0.2, ridge=0.5)
+    state = learner.initial_state(start.weights)
+    np.testing.assert_allclose(  # the prior's bonus is the same for every primitive
+        learner.behaviour(start, state).probabilities(stimulus), start.probabilities(stimulus)
+    )
+    phi = start.phi(stimulus)
+    a = start.sample(stimulus, rng)
+    r = (rng.random(300) < success_probability(lib, balls.position)[np.arange(300), a]) * 1.0
+    step = learner.update(start.weights, state, Batch(phi, a, r, np.zeros(300)), rng)
+    played = learner.behaviour(start.with_weights(step.weights), step.state)
+    k, d = start.weights.shape
+    scores = np.empty((300, k))
+    for i in range(k):
+        mine = a == i
+        A = 0.5 * np.eye(d) + phi[mine].T @ phi[mine]
+        mu = np.linalg.solve(A, phi[mine].T @ r[mine])
+        np.testing.assert_allclose(step.weights[i], mu / 0.2, rtol=1e-9, atol=1e-9)
+        width = np.sqrt(np.einsum("nd,de,ne->n", phi, np.linalg.inv(A), phi))
+        scores[:, i] = phi @ mu + 0.7 * width
+    logits = scores / 0.2
+    expected = np.exp(logits - logits.max(axis=1, keepdims=True))
+    expected /= expected.sum(axis=1, keepdims=True)
+    np.testing.assert_allclose(played.probabilities(stimulus), expected, rtol=1e-9, atol=1e-12)
+    entropy = -np.mean(np.sum(expected * np.log(expected), axis=1))
+    np.testing.assert_allclose(step.diagnostics["entropy_after"], entropy, rtol=1e-9)
+    assert np.array_equal(played.greedy(stimulus), np.argmax(scores, axis=1))
+    before = start.log_probabilities(stimulus)  # the batch was played by the initial gating
+    entropy = -np.mean(np.sum(np.exp(before) * before, axis=1))
+    np.testing.assert_allclose(step.diagnostics["entropy"], entropy, rtol=1e-9)
+
+
+@pytest.mark.parametrize("method", ["reinforce", "thompson", "linucb"])
 def test_seeded_runs_are_identical_and_resume_restores_the_learner_state(tmp_path, method):
     kw = dict(method=method, iterations=4, episodes_per_iteration=200)
     full, again, other = run(**kw), run(**kw), run(seed=8, **kw)
@@ -119,7 +174,8 @@ def test_seeded_runs_are_identical_and_resume_restores_the_learner_state(tmp_pat
     run(tmp_path, "part", **(kw | {"iterations": 2}))
     with pytest.raises(ValueError, match="different .*method"):
         run(tmp_path, "part", **(kw | {"method": "enac", "resume": True}))
-    changed = {"learning_rate": 1.0} if method == "reinforce" else {"noise_variance": 1.0}
+    changed = {"reinforce": {"learning_rate": 1.0}, "thompson": {"noise_variance": 1.0},
+               "linucb": {"linucb_alpha": 5.0}}[method]  # fmt: skip
     with pytest.raises(ValueError, match="different"):
         run(tmp_path, "part", **(kw | changed | {"resume": True}))
     resumed = run(tmp_path, "part", **kw, resume=True)
@@ -140,6 +196,8 @@ def test_remedies_are_reps_only_and_meta_parameters_are_checked():
         TrainingConfig(method="sarsa")
     with pytest.raises(ValueError, match="momentum"):
         TrainingConfig(method="reinforce", momentum=1.0)
+    with pytest.raises(ValueError, match="LinUCB alpha"):
+        TrainingConfig(method="linucb", linucb_alpha=-1.0)
 
 
 def test_tuned_defaults_are_the_best_scored_settings_of_the_record():
@@ -151,3 +209,6 @@ def test_tuned_defaults_are_the_best_scored_settings_of_the_record():
     assert config.learning_rate == record["chosen"]["reinforce"]["learning_rate"]
     assert config.natural_step == record["chosen"]["enac"]["step_size"]
     assert config.thompson_temperature == record["chosen"]["thompson"]["temperature"]
+    assert config.linucb_alpha == record["chosen"]["linucb"]["alpha"]
+    assert config.linucb_temperature == record["chosen"]["linucb"]["temperature"]
+    assert config.linucb_ridge == record["chosen"]["linucb"]["ridge"]

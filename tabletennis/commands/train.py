@@ -26,7 +26,7 @@ from tabletennis.commands._common import (
 from tabletennis.training import TrainingConfig, resume_config, train
 
 NAME = "train"
-HELP = "train the gating network (--method reps, reinforce, enac, thompson; --resume)"
+HELP = "train the gating network (--method reps, reinforce, enac, thompson, linucb; --resume)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

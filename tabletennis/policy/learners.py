@@ -21,6 +21,13 @@ training checkpoint holds it. The methods (``METHODS``):
   within a batch than one draw per episode would). The first batch is played by the initial
   gating; the prior mean is zero. The learned gating a run returns is the posterior mean at the
   same temperature (``final_weights``).
+- ``linucb``: LinUCB over the primitives (Li et al. 2010) on the same per-primitive ridge
+  regression (``reps.bandits.LinearPosterior`` with σ² = 1, A_i = λ I + Σ φ φᵀ). Its upper
+  confidence score μ_iᵀ φ + α √(φᵀ A_i⁻¹ φ) is not linear in φ, so it is played by a
+  ``BonusGating``: π(i | s) = softmax((μ_iᵀ φ(s) + α √(φᵀ A_i⁻¹ φ)) / τ), with exact (logged)
+  probabilities; as τ → 0 it is LinUCB's argmax. W = μ / τ is the exploitation part and the
+  learned gating (``final_weights``); with the isotropic prior the first batch's bonus is the
+  same for every primitive, so the first batch is played by the initial gating exactly.
 
 Meta-parameter defaults are the values chosen by ``scripts/tune_learners.py`` on the synthetic
 contextual bandit of the tests, recorded in ``tabletennis/policy/tuned_learners.json``
@@ -43,12 +50,13 @@ from reps.policy_gradient import (
     natural_step,
     reinforce_gradient,
 )
-from reps.softmax import log_softmax, mean_entropy, mean_kl
+from reps.softmax import log_softmax, mean_entropy, mean_kl, sample_categorical
 from tabletennis.errors import UsageError
-from tabletennis.policy.gating import reps_gating_update
+from tabletennis.physics.balls import Stimulus
+from tabletennis.policy.gating import GatingPolicy, reps_gating_update
 
 #: The learners ``tabletennis train --method`` offers.
-METHODS = ("reps", "reinforce", "enac", "thompson")
+METHODS = ("reps", "reinforce", "enac", "thompson", "linucb")
 #: The tuning record whose chosen values are the meta-parameter defaults.
 TUNED_PATH = Path(__file__).with_name("tuned_learners.json")
 
@@ -126,6 +134,71 @@ class Learner(Protocol):
         """The learned gating's W at the end of a run."""
         ...
 
+    def behaviour(self, policy: GatingPolicy, state: State) -> GatingPolicy | BonusGating:
+        """The gating that plays the next batch (``policy`` itself but for LinUCB)."""
+        ...
+
+
+def bonus_logits(
+    phi: np.ndarray, weights: np.ndarray, covariance: np.ndarray, scale: float
+) -> np.ndarray:
+    """W φ + c √(φᵀ Σ_i φ) for features (N, D), W (K, D), Σ (K, D, D); (N, K)."""
+    bonus = np.sqrt(np.einsum("nd,kde,ne->nk", phi, covariance, phi))
+    return phi @ weights.T + scale * bonus
+
+
+@dataclass(frozen=True, eq=False)
+class BonusGating:
+    """A gating with an exploration bonus: π(i | s) = softmax(W φ(s) + c √(φᵀ Σ_i φ)).
+
+    It offers what ``tabletennis.evaluation.play_policy`` asks of a gating (``phi``,
+    ``log_probabilities``, ``sample``, ``greedy``), with exact probabilities.
+
+    Attributes:
+        policy: the gating whose W gives the linear part (its features, library, name).
+        covariance: Σ_i, (K, D, D), symmetric positive definite.
+        bonus_scale: c ≥ 0.
+    """
+
+    policy: GatingPolicy
+    covariance: np.ndarray = field(repr=False)
+    bonus_scale: float
+
+    @property
+    def name(self) -> str:  # noqa: D102
+        return self.policy.name
+
+    @property
+    def num_primitives(self) -> int:  # noqa: D102
+        return self.policy.num_primitives
+
+    def check_library(self, library: Any) -> None:  # noqa: D102
+        self.policy.check_library(library)
+
+    def phi(self, stimulus: Stimulus) -> np.ndarray:
+        """Features φ(s) of a batch of stimuli, (N, D)."""
+        return self.policy.phi(stimulus)
+
+    def logits_of(self, phi: np.ndarray) -> np.ndarray:
+        """W φ + c √(φᵀ Σ_i φ) for features (N, D), (N, K)."""
+        return bonus_logits(phi, self.policy.weights, self.covariance, self.bonus_scale)
+
+    def log_probabilities(self, stimulus: Stimulus) -> np.ndarray:
+        """Log-probabilities log π(· | s), (N, K)."""
+        return log_softmax(self.logits_of(self.phi(stimulus)))
+
+    def probabilities(self, stimulus: Stimulus) -> np.ndarray:
+        """π(· | s), (N, K)."""
+        return np.exp(self.log_probabilities(stimulus))
+
+    def sample(self, stimulus: Stimulus, rng: np.random.Generator) -> np.ndarray:
+        """One primitive per stimulus, (N,) int; one uniform draw per stimulus from ``rng``."""
+        return sample_categorical(self.probabilities(stimulus), rng)
+
+    def greedy(self, stimulus: Stimulus) -> np.ndarray:
+        """The highest-scoring primitive per stimulus, (N,) int."""
+        return np.argmax(self.log_probabilities(stimulus), axis=1)
+
 
 def _policy_change(old: np.ndarray, new: np.ndarray, phi: np.ndarray) -> dict[str, float]:
     log_old = log_softmax(phi @ old.T)
@@ -182,6 +255,9 @@ class RepsLearner:
     def final_weights(self, weights: np.ndarray, state: State) -> np.ndarray:  # noqa: D102
         return weights
 
+    def behaviour(self, policy: GatingPolicy, state: State) -> GatingPolicy:  # noqa: D102
+        return policy
+
 
 def reinforce_update(
     weights: np.ndarray,
@@ -230,6 +306,9 @@ class ReinforceLearner:
 
     def final_weights(self, weights: np.ndarray, state: State) -> np.ndarray:  # noqa: D102
         return weights
+
+    def behaviour(self, policy: GatingPolicy, state: State) -> GatingPolicy:  # noqa: D102
+        return policy
 
 
 def enac_update(
@@ -283,6 +362,9 @@ class EnacLearner:
     def final_weights(self, weights: np.ndarray, state: State) -> np.ndarray:  # noqa: D102
         return weights
 
+    def behaviour(self, policy: GatingPolicy, state: State) -> GatingPolicy:  # noqa: D102
+        return policy
+
 
 @dataclass(frozen=True)
 class ThompsonLearner:
@@ -335,6 +417,69 @@ class ThompsonLearner:
 
     def final_weights(self, weights: np.ndarray, state: State) -> np.ndarray:  # noqa: D102
         return self._posterior(state).mean / self.temperature
+
+    def behaviour(self, policy: GatingPolicy, state: State) -> GatingPolicy:  # noqa: D102
+        return policy
+
+
+@dataclass(frozen=True)
+class LinUcbLearner:
+    """LinUCB over the primitives, played as a softmax of the UCB scores; state: (A, b).
+
+    Attributes:
+        alpha: α, the width of the confidence bonus α √(φᵀ A_i⁻¹ φ) (reward units).
+        temperature: τ of the played softmax of the scores (reward units).
+        ridge: λ of A_i = λ I + Σ φ φᵀ (the reward noise variance is 1).
+    """
+
+    alpha: float
+    temperature: float
+    ridge: float = 1.0
+    name: str = "linucb"
+
+    def __post_init__(self) -> None:
+        if not (self.alpha >= 0 and np.isfinite(self.alpha)):
+            raise UsageError(f"LinUCB alpha must be >= 0, got {self.alpha}")
+        for label, value in (("temperature", self.temperature), ("ridge", self.ridge)):
+            if not (value > 0 and np.isfinite(value)):
+                raise UsageError(f"LinUCB {label} must be > 0, got {value}")
+
+    def _posterior(self, state: State) -> LinearPosterior:
+        return LinearPosterior(state["precision"], state["shift"])
+
+    def initial_state(self, weights: np.ndarray) -> State:  # noqa: D102
+        prior = LinearPosterior.prior(np.zeros_like(weights), self.ridge)
+        return {"precision": prior.precision, "shift": prior.shift}
+
+    def behaviour(self, policy: GatingPolicy, state: State) -> BonusGating:
+        """softmax(W φ + (α / τ) √(φᵀ A_i⁻¹ φ)), W = μ / τ (the initial W before any update)."""
+        covariance = np.linalg.inv(state["precision"])
+        return BonusGating(policy, covariance, self.alpha / self.temperature)
+
+    def update(  # noqa: D102
+        self, weights: np.ndarray, state: State, batch: Batch, rng: np.random.Generator
+    ) -> LearnerStep:
+        posterior = self._posterior(state).update(batch.phi, batch.actions, batch.rewards, 1.0)
+        new = posterior.mean / self.temperature
+        scale = self.alpha / self.temperature
+        old_cov, new_cov = np.linalg.inv(state["precision"]), np.linalg.inv(posterior.precision)
+        phi = batch.stimuli
+        log_old = log_softmax(bonus_logits(phi, weights, old_cov, scale))
+        log_new = log_softmax(bonus_logits(phi, new, new_cov, scale))
+        diagnostics = {  # of the played gatings, bonus included
+            "entropy": mean_entropy(log_old),
+            "entropy_after": mean_entropy(log_new),
+            "gating_kl": mean_kl(log_new, log_old),
+            "posterior_std": float(np.mean(posterior.predictive_std(phi))),
+            "step": float(np.linalg.norm(new - weights)),
+            "skipped": False,
+            "reason": "",
+        }
+        return LearnerStep(new, {"precision": posterior.precision, "shift": posterior.shift},
+                           diagnostics)  # fmt: skip
+
+    def final_weights(self, weights: np.ndarray, state: State) -> np.ndarray:  # noqa: D102
+        return weights  # μ / τ after the first update: the gating without the bonus
 
 
 def state_to_json(state: State) -> dict[str, list]:
