@@ -86,6 +86,9 @@ EVAL_SEED = 10_000  # evaluation seeds differ from every training seed
 ORACLE_SEED = 20_000  # the oracle's balls differ from every training and evaluation ball
 ENTROPY_SEED = 30_000  # the fixed stimuli on which final entropies are measured
 ENTROPY_BALLS = 500
+#: The screening rule of a stalled map cell (``compare_variants``): entropy (nats), success gap.
+STALL_ENTROPY = 0.5
+STALL_GAP = 0.1
 #: The REPS variants (TrainingConfig options; ``remedy`` is the README's remedy).
 VARIANTS = {
     "plain": lambda a: {},
@@ -104,14 +107,14 @@ QUICK = dict(
     seeds=1,
     iterations=2,
     episodes_per_iteration=40,
-    eval_episodes=100,
+    eval_episodes=60,
     oracle_balls=8,
     map_epsilons=[0.5, 2.0],
     map_episodes=[20, 40],
     map_budget=80,
     map_inits=["uniform", "poor@0.24"],
     map_seeds=1,
-    map_eval_episodes=60,
+    map_eval_episodes=40,
 )
 
 
@@ -408,7 +411,42 @@ def build_results(jobs: list[dict], results: list, args: argparse.Namespace, ext
             doc["map"].setdefault(launcher, {}).setdefault(variant, {}).setdefault(spec, []).append(
                 cell
             )
+    doc["map_comparison"] = compare_variants(doc["map"])
     return doc
+
+
+def compare_variants(maps: dict) -> dict:
+    """The variants side by side per launcher × initial gating, and the stalled cells.
+
+    A variant stalled in a cell when its final entropy is below ``STALL_ENTROPY`` nats while its
+    final success is ``STALL_GAP`` or more below the best cell of that launcher × initial gating
+    (any variant): a screening rule, not a test.
+    """
+    out: dict = {}
+    for launcher, variants in maps.items():
+        specs = sorted({spec for inits in variants.values() for spec in inits})
+        for spec in specs:
+            cells: dict = {}
+            for variant, inits in variants.items():
+                for c in inits.get(spec, []):
+                    key = (c["epsilon"], c["episodes_per_iteration"])
+                    cells.setdefault(key, {})[variant] = {
+                        "success": c["final_mean"],
+                        "entropy": c["final_entropy"],
+                    }
+            best = max(v["success"] for cell in cells.values() for v in cell.values())
+            rows = []
+            for (eps, m), by_variant in sorted(cells.items()):
+                stalled = [
+                    variant
+                    for variant, v in by_variant.items()
+                    if v["entropy"] < STALL_ENTROPY and v["success"] <= best - STALL_GAP
+                ]
+                rows.append(
+                    {"epsilon": eps, "episodes_per_iteration": m, **by_variant, "stalled": stalled}
+                )
+            out.setdefault(launcher, {})[spec] = {"best": best, "cells": rows}
+    return out
 
 
 def write_figures(doc: dict, args: argparse.Namespace, out: Path) -> list[str]:
@@ -709,13 +747,20 @@ def print_summary(doc: dict) -> None:
                 f"{len(s['seeds'])} seeds; entropy {s['final_entropy']:.2f}"
             )
         for variant, specs in doc["map"].get(la, {}).items():
-            for spec, cells in specs.items():
+            for spec, cells in sorted(specs.items()):
                 row = ", ".join(
                     f"ε{c['epsilon']:g}/M{c['episodes_per_iteration']}: "
                     f"{c['final_mean']:.2f} (H {c['final_entropy']:.2f})"
                     for c in cells
                 )
                 print(f"  map {variant} {spec}: {row}")
+        for spec, comparison in doc["map_comparison"].get(la, {}).items():
+            for c in comparison["cells"]:
+                if c["stalled"]:
+                    print(
+                        f"  stalled ({spec}, ε {c['epsilon']:g}, M {c['episodes_per_iteration']}):"
+                        f" {', '.join(c['stalled'])} (best cell {comparison['best']:.2f})"
+                    )
 
 
 if __name__ == "__main__":
