@@ -2,9 +2,10 @@
 
 Study ``curves``: every method (``--methods``: REPS ``plain`` and ``remedy`` = null-corrected fit
 plus re-use of the last ``--reuse`` iterations; ``reinforce``, ``enac``, ``thompson``,
-``linucb`` with their tuned defaults) from the uniform gating on every launcher
-(``--launchers``), ``--seeds`` runs of ``--iterations`` × ``--episodes-per-iteration``; the final
-gating of every run is evaluated on ``--eval-episodes`` fresh episodes (seed
+``linucb`` with their tuned defaults) from the uniform gating (or ``--curve-inits``; the labels
+of other starts are 'METHOD from SPEC') on every launcher (``--launchers``), ``--seeds`` runs
+of ``--iterations`` × ``--episodes-per-iteration``; the final gating of every run is evaluated
+on ``--eval-episodes`` fresh episodes (seed
 ``EVAL_SEED + seed``, the same balls for every method); 95% t intervals over the seeds and pooled
 Wilson intervals. Figure: one panel per launcher, mean ± one standard deviation over seeds
 against the number of episodes, the final evaluations as error bars, the oracle dashed.
@@ -47,6 +48,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # BLAS threads only contend 
 
 import argparse  # noqa: E402
 import functools  # noqa: E402
+import itertools  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -468,7 +470,8 @@ def write_figures(doc: dict, args: argparse.Namespace, out: Path) -> list[str]:
             ceilings=ceilings,
             finals=finals,
             episodes_per_iteration=args.episodes_per_iteration,
-            title=f"uniform start, REPS ε={args.epsilon}; error bars: final gatings on "
+            title=f"start: {', '.join(args.curve_inits)}; REPS ε={args.epsilon}; error bars: final "
+            "gatings on "
             f"{args.eval_episodes} fresh episodes (95% t over seeds)",
         )
         written.append(str(out / "curves.png"))
@@ -526,6 +529,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         nargs="+",
         choices=ALL_METHODS,
         default=["plain", "remedy", "reinforce", "enac", "thompson", "linucb"],
+    )
+    curves.add_argument(
+        "--curve-inits", nargs="+", default=["uniform"], help="initial gatings (as --map-inits)"
     )
     curves.add_argument("--seeds", type=int, default=5)
     curves.add_argument("--iterations", type=int, default=20)
@@ -600,7 +606,7 @@ def main(argv: list[str] | None = None) -> int:
         done = run_all(oracle_jobs, out, args, lambda: None)
     oracles = {r["launcher"]: r for r in done}
 
-    specs = (["uniform"] if "curves" in studies else []) + (
+    specs = (args.curve_inits if "curves" in studies else []) + (
         args.map_inits if "map" in studies else []
     )
     specs = list(dict.fromkeys(specs))
@@ -646,26 +652,23 @@ def main(argv: list[str] | None = None) -> int:
         }
 
     if "curves" in studies:
-        for la in args.launchers:
-            for method in args.methods:
-                options = {"method": method} if method in METHODS else VARIANTS[method](args)
-                for seed in range(args.seeds):
-                    config = {
-                        "init": "uniform",
-                        "iterations": args.iterations,
-                        "episodes_per_iteration": args.episodes_per_iteration,
-                        "epsilon": args.epsilon,
-                        "seed": seed,
-                        **options,
-                    }
-                    jobs.append(
-                        train_job(
-                            ["curves", la, method],
-                            f"curves_{la}_{method}_s{seed}",
-                            config,
-                            args.eval_episodes,
-                        )
-                    )
+        for la, spec, method in itertools.product(args.launchers, args.curve_inits, args.methods):
+            c = inits[(la, spec)]
+            options = {"method": method} if method in METHODS else VARIANTS[method](args)
+            label = method if spec == "uniform" else f"{method} from {spec}"
+            for seed in range(args.seeds):
+                config = {
+                    "init": c["init"],
+                    "temperature": c["temperature"],
+                    "iterations": args.iterations,
+                    "episodes_per_iteration": args.episodes_per_iteration,
+                    "epsilon": args.epsilon,
+                    "seed": seed,
+                    **options,
+                }
+                name = method if spec == "uniform" else f"{_safe(spec)}_{method}"
+                key = f"curves_{la}_{name}_s{seed}"
+                jobs.append(train_job(["curves", la, label], key, config, args.eval_episodes))
     if "map" in studies:
         for la in args.launchers:
             for variant in args.map_variants:
