@@ -222,7 +222,7 @@ def run_job(job: dict) -> dict:
 
 def run_all(jobs: list[dict], out: Path, args: argparse.Namespace, after: Callable) -> list:
     """Run the jobs not finished yet, writing each result to out/jobs/KEY.json as it ends."""
-    done = {j["key"]: _read_job(out, j["key"]) for j in jobs}
+    done = {j["key"]: _read_job(out, j) for j in jobs}
     todo = [j for j in jobs if done[j["key"]] is None]
     bar = tqdm(
         total=sum(j["cost"] for j in todo),
@@ -257,9 +257,22 @@ def run_all(jobs: list[dict], out: Path, args: argparse.Namespace, after: Callab
     return [done[j["key"]] for j in jobs]
 
 
-def _read_job(out: Path, key: str) -> dict | None:
-    path = out / "jobs" / f"{key}.json"
-    return json.loads(path.read_text()) if path.is_file() else None
+def _read_job(out: Path, job: dict) -> dict | None:
+    """The finished result of ``job`` in out/jobs, None if not there yet.
+
+    Raises SystemExit when the stored result was made by a job with other settings (the key
+    names a job, not its budget: another --iterations, say, needs another --out).
+    """
+    path = out / "jobs" / f"{job['key']}.json"
+    if not path.is_file():
+        return None
+    result = json.loads(path.read_text())
+    mine = json.loads(json.dumps(job))
+    if {k: result.get(k) for k in mine} != mine:
+        raise SystemExit(
+            f"{path} was made with other settings than this study's: use another --out"
+        )
+    return result
 
 
 # ---------------------------------------------------------------------------------------------
@@ -599,7 +612,7 @@ def main(argv: list[str] | None = None) -> int:
         for la in args.launchers
     ]
     if args.report_only:
-        done = [_read_job(out, j["key"]) for j in oracle_jobs]
+        done = [_read_job(out, j) for j in oracle_jobs]
         if any(r is None for r in done):
             raise SystemExit(f"--report-only: {out} holds no oracle run for every launcher")
     else:
@@ -708,11 +721,9 @@ def main(argv: list[str] | None = None) -> int:
         return doc
 
     if args.report_only:
-        results = [_read_job(out, j["key"]) for j in jobs]
+        results = [_read_job(out, j) for j in jobs]
     else:
-        results = run_all(
-            jobs, out, args, lambda: write_results([_read_job(out, j["key"]) for j in jobs])
-        )
+        results = run_all(jobs, out, args, lambda: write_results([_read_job(out, j) for j in jobs]))
     doc = write_results(results)
     figures = write_figures(doc, args, out)
     print(
