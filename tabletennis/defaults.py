@@ -17,7 +17,7 @@ DEFAULT_TEMPERATURE = 0.01
 #: Episodes per batch handed to a backend.
 DEFAULT_BATCH_SIZE = 250
 #: The learners ``tabletennis train --method`` offers (``tabletennis.policy.learners``).
-METHODS = ("reps", "reinforce", "enac", "thompson")
+METHODS = ("reps", "reinforce", "enac", "thompson", "linucb")
 #: The tuning record whose chosen values are the learners' meta-parameter defaults.
 TUNED_PATH = Path(__file__).parent / "policy" / "tuned_learners.json"
 #: Ports of ``rerun --serve-web``: the web viewer (HTTP) and the gRPC proxy that holds the data.

@@ -3,9 +3,11 @@
 Each iteration plays ``episodes_per_iteration`` episodes with the current gating (batch b of
 iteration k of a run with seed s draws from ``default_rng([s, k, b])``), turns returns into
 rewards (1 for a return), and applies the update of the learner ``method``
-(``tabletennis.policy.learners``: REPS by default, ``reps_gating_update``; REINFORCE, eNAC or
-Thompson sampling; a learner's own random draws come from ``default_rng([s, k, LEARNER_KEY])``
-and its state, e.g. the Thompson posterior, is part of the checkpoint). Optionally
+(``tabletennis.policy.learners``: REPS by default, ``reps_gating_update``; REINFORCE, eNAC,
+Thompson sampling or LinUCB; the batch is played by the learner's ``behaviour`` gating, the
+current gating itself but for LinUCB's bonus; a learner's own random draws come from
+``default_rng([s, k, LEARNER_KEY])`` and its state, e.g. the Thompson posterior, is part of the
+checkpoint). Optionally
 (the remedies for premature convergence) the entropy of the gating may fall by at most
 ``entropy_loss`` nats per update, and the samples of the last ``reuse`` iterations are re-used
 with (truncated) importance weights π_current(a | s) / π_behaviour(a | s).
@@ -400,7 +402,7 @@ def _train(
         k = state.iteration
         t0 = time.perf_counter()
         played = play_policy(
-            state.policy,
+            learner.behaviour(state.policy, state.learner_state),
             library,
             episodes=config.episodes_per_iteration,
             source=source,

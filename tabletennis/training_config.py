@@ -27,6 +27,7 @@ LEARNER_FIELDS = {
     "reinforce": ("learning_rate", "momentum"),
     "enac": ("natural_step",),
     "thompson": ("thompson_temperature", "prior_precision", "noise_variance"),
+    "linucb": ("linucb_alpha", "linucb_temperature", "linucb_ridge"),
 }
 #: Options a resumed run may change: how far it goes and what it records on the way.
 RESUMABLE_CHANGES = ("iterations", "record_every", "record_episodes")
@@ -67,6 +68,9 @@ class TrainingConfig:
         thompson_temperature: τ of the Thompson gating softmax(θ̃ φ / τ).
         prior_precision: λ of the Thompson prior N(0, λ⁻¹ I).
         noise_variance: σ² of the Thompson reward model.
+        linucb_alpha: α of the LinUCB bonus α √(φᵀ A⁻¹ φ).
+        linucb_temperature: τ of the played LinUCB gating softmax(UCB score / τ).
+        linucb_ridge: λ of LinUCB's A = λ I + Σ φ φᵀ.
 
     The learners' meta-parameter defaults are ``tuned_default`` values, chosen by
     ``scripts/tune_learners.py`` and recorded in ``tabletennis/policy/tuned_learners.json``.
@@ -160,6 +164,18 @@ class TrainingConfig:
         default=tuned_default("thompson", "noise_variance"),
         metadata=option("thompson: reward noise variance", check="positive"),
     )
+    linucb_alpha: float = field(
+        default=tuned_default("linucb", "alpha"),
+        metadata=option("linucb: width of the confidence bonus", check="non-negative"),
+    )
+    linucb_temperature: float = field(
+        default=tuned_default("linucb", "temperature"),
+        metadata=option("linucb: temperature of the softmax of the UCB scores", check="positive"),
+    )
+    linucb_ridge: float = field(
+        default=tuned_default("linucb", "ridge"),
+        metadata=option("linucb: ridge of the per-primitive regression", check="positive"),
+    )
 
     def __post_init__(self) -> None:
         if not (self.epsilon > 0 and math.isfinite(self.epsilon)):
@@ -189,6 +205,7 @@ class TrainingConfig:
         """The learner of ``method`` with this configuration's meta-parameters."""
         from tabletennis.policy.learners import (
             EnacLearner,
+            LinUcbLearner,
             ReinforceLearner,
             RepsLearner,
             ThompsonLearner,
@@ -202,6 +219,8 @@ class TrainingConfig:
             return ThompsonLearner(
                 self.thompson_temperature, self.prior_precision, self.noise_variance
             )
+        if self.method == "linucb":
+            return LinUcbLearner(self.linucb_alpha, self.linucb_temperature, self.linucb_ridge)
         return RepsLearner(self.epsilon, self.l2, self.entropy_loss, self.null_correction)
 
     @property
