@@ -2,21 +2,21 @@
 
 from __future__ import annotations
 
+import importlib.util
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from tabletennis.episodes import simulate_episodes
-from tabletennis.physics.outcomes import Outcome
 from tabletennis.physics.paddle_contact import (
     aiming_model,
     fit_paddle_response,
     measure_paddle_contact,
     paddle_response,
 )
-from tabletennis.physics.profiles import LEGACY_AIMING
 from tabletennis.primitives.aiming import aim_return
 from tabletennis.primitives.library import default_library
-from tabletennis.primitives.strokes import EARLIEST_HIT_X, hitting_states, plan_strokes
+from tabletennis.primitives.strokes import EARLIEST_HIT_X, hitting_states
 from tabletennis.stimulus.launcher import launch
 
 
@@ -57,6 +57,15 @@ def test_contact_aim_solves_its_own_model():
     assert np.all(aim.normal[:, 0] < 0)  # facing the opponent
 
 
+def _checks():
+    """``scripts/real_ball_checks.py`` as a module."""
+    path = Path(__file__).resolve().parents[1] / "scripts" / "real_ball_checks.py"
+    spec = importlib.util.spec_from_file_location("real_ball_checks", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 @pytest.fixture(scope="module")
 def rally_case():
     library = default_library()
@@ -69,32 +78,15 @@ def rally_case():
     return library, incoming, d.argmin(axis=1)
 
 
-def _median_landing_error(library, incoming, indices, aiming) -> tuple[float, float]:
-    import tabletennis.episodes as episodes
-
-    plan = plan_strokes(library, indices, incoming.stimulus, aiming=aiming)
-    keep = episodes.aiming_model
-    episodes.aiming_model = lambda physics: aiming
-    try:
-        out = simulate_episodes(
-            library, incoming.balls, indices, stimulus=incoming.stimulus
-        ).outcomes
-    finally:
-        episodes.aiming_model = keep
-    returned = out.label == Outcome.RETURNED
-    error = np.linalg.norm(out.landing_point[returned, :2] - plan.target[returned, :2], axis=1)
-    return float(np.median(error)), float(returned.mean())
-
-
 def test_the_aiming_lands_real_balls_near_their_targets(rally_case):
     """Pinned on a fixed batch of rally balls (nearest primitive): measured 6.4 cm median on
-    300 balls against 25.4 cm for the frictionless mirror law (README, real balls)."""
-    library, incoming, nearest = rally_case
-    contact, returned = _median_landing_error(library, incoming, nearest, aiming_model())
-    legacy, _ = _median_landing_error(library, incoming, nearest, LEGACY_AIMING)
-    assert contact < 0.12
-    assert contact < 0.6 * legacy
-    assert returned > 0.85
+    300 balls against 25.4 cm for the frictionless mirror law (docs/real-balls.md)."""
+    library, incoming, _ = rally_case
+    result = _checks().landing(library, incoming)
+    contact, frictionless = result["contact"], result["frictionless"]
+    assert contact["median_landing_error_m"] < 0.12
+    assert contact["median_landing_error_m"] < 0.6 * frictionless["median_landing_error_m"]
+    assert contact["success"] > 0.85
 
 
 def test_low_and_wide_balls_are_met_earlier_along_their_flight(rally_case):
