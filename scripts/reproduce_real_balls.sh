@@ -41,7 +41,7 @@ queue2() {
   $TT $TRAIN --launcher default --seed 1 --out "$O/default-plain-1" > "$O/default-plain-1.json"
   $TT $EVAL --policy "$O/default-plain-1/policy.json" --launcher default > "$O/default-plain-1-eval.json"
   $TT $EVAL --policy "$O/default-plain-1/policy.json" --launcher rally > "$O/cross-default-on-rally.json"
-  $TT oracle --launcher default --episodes 300 --seed 0 --json > "$O/oracle-default.json"
+  $TT oracle --launcher default --episodes 150 --seed 0 --json > "$O/oracle-default.json"
   $TT train --init distance --iterations 20 --episodes-per-iteration 200 --epsilon 1.0 --json \
     --launcher rally --seed 1 --out "$O/rally-distance-1" > "$O/rally-distance-1.json"
   $TT $EVAL --policy "$O/rally-distance-1/policy.json" --launcher rally > "$O/rally-distance-1-eval.json"
