@@ -89,7 +89,11 @@ def test_without_a_kept_flight_the_episodes_start_at_launch(case):
     )
     with BatchSimulator(nthread=2) as sim:
         out = simulate_episodes(library, incoming.balls, chosen, stimulus=bare, simulator=sim)
-    np.testing.assert_array_equal(out.outcomes.label, runs["full"].outcomes.label)
+        # without the flight, strokes meet every ball at the plane: compare like with like
+        full = simulate_episodes(
+            library, incoming.balls, chosen, stimulus=bare, simulator=sim, full_horizon=True
+        )
+    np.testing.assert_array_equal(out.outcomes.label, full.outcomes.label)
     assert out.steps[0] > runs["decisive"].steps[0]
 
 

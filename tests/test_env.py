@@ -39,7 +39,7 @@ def test_arm_held_still_ends_at_the_horizon_with_a_miss_and_no_reward():
         ts = e.step(hold)
         rewards.append(ts.reward)
         steps += 1
-    assert steps == 160  # 1.6 s at 10 ms per action
+    assert steps == 200  # 2.0 s at 10 ms per action
     assert sum(rewards) == 0.0 and ts.discount == 0.0
     assert e.task.outcome == Outcome.MISS
 

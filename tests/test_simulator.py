@@ -126,7 +126,7 @@ def test_invalid_flags_and_bad_controls():
 
 
 def test_timestep_and_horizon():
-    assert EPISODE_STEPS * TIMESTEP == pytest.approx(1.6)
+    assert EPISODE_STEPS * TIMESTEP == pytest.approx(2.0)
     stim = prediction.predict_hitting_plane(launcher.launch_balls("slow", 30, 0))
     # the slowest serves still leave 0.55 s (aiming's default return flight) in the horizon
     assert stim.time.max() + aiming.DEFAULT_FLIGHT_TIME <= EPISODE_STEPS * TIMESTEP

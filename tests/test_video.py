@@ -8,9 +8,12 @@ import numpy as np
 import pytest
 
 from tabletennis.io.rendering import VIDEO_FPS, VIDEO_HOLD, frame_indices, rendering_unavailable
+from tabletennis.physics.constants import EPISODE_HORIZON
 
 imageio = pytest.importorskip("imageio.v2")
 pytest.importorskip("imageio_ffmpeg")
+#: Real-time frames of a whole episode: 0, 1/30, ..., EPISODE_HORIZON s.
+EPISODE_FRAMES = round(EPISODE_HORIZON * VIDEO_FPS) + 1
 needs_gl = pytest.mark.skipif(
     rendering_unavailable() is not None, reason=str(rendering_unavailable())
 )
@@ -25,7 +28,7 @@ def _decode(path):
 
 
 def test_frames_are_real_time():
-    times = np.arange(0, 321) * 0.005  # 1.6 s kept every 5 ms
+    times = np.arange(0, 321) * 0.005  # 1.6 s kept every 5 ms (any length)
     idx = frame_indices(times, VIDEO_FPS)
     assert len(idx) == 49 + round(VIDEO_HOLD * VIDEO_FPS)  # 0, 1/30, ..., 1.6 s, then the hold
     np.testing.assert_allclose(times[idx[:49]], np.arange(49) / VIDEO_FPS, atol=0.0026)
@@ -47,7 +50,7 @@ def test_video_of_an_episode_decodes_back(tmp_path):
         path, library, incoming.balls, indices, stimulus=incoming.stimulus, size=(160, 96)
     )
     frames, fps = _decode(path)
-    assert written == len(frames) == 49 + round(VIDEO_HOLD * VIDEO_FPS)
+    assert written == len(frames) == EPISODE_FRAMES + round(VIDEO_HOLD * VIDEO_FPS)
     assert fps == VIDEO_FPS
     assert frames[0].shape == (96, 160, 3)
     assert not np.array_equal(frames[0], frames[40])  # the ball and the arm moved
@@ -66,7 +69,8 @@ def test_record_cli_writes_a_video(tmp_path, capsys):
     printed = json.loads(capsys.readouterr().out)
     assert printed["video"] == str(video)
     frames, _ = _decode(video)
-    assert len(frames) == 49 + round(VIDEO_HOLD * VIDEO_FPS) and frames[0].shape == (360, 640, 3)
+    assert len(frames) == EPISODE_FRAMES + round(VIDEO_HOLD * VIDEO_FPS)
+    assert frames[0].shape == (360, 640, 3)
 
 
 def test_bad_video_paths_are_usage_errors(tmp_path, capsys):

@@ -29,7 +29,7 @@ from tabletennis.physics.arm import (
 from tabletennis.physics.balls import FLIGHT_STRIDE, Stimulus
 from tabletennis.physics.constants import EPISODE_HORIZON, HITTING_PLANE_X, TIMESTEP
 from tabletennis.physics.flight import AimingModel
-from tabletennis.physics.profiles import LEGACY_AIMING
+from tabletennis.physics.paddle_contact import aiming_model
 from tabletennis.primitives.aiming import aim_return, default_target
 from tabletennis.primitives.dmp import StrikingDMP, derivative, polyval
 from tabletennis.primitives.kinematics import joint_velocity, mass_matrices, refine_ik
@@ -97,7 +97,7 @@ def generalize_strokes(
     *,
     radius: tuple[float, float] = GENERALIZATION_RADIUS,
     iterations: int = 25,
-    aiming: AimingModel = LEGACY_AIMING,
+    aiming: AimingModel | None = None,
     flight_time: float | None = None,
     spin: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -105,7 +105,8 @@ def generalize_strokes(
 
     The hitting point moves to the predicted ball position clipped to the box of half-widths
     ``radius`` (y, z) around the primitive's own hitting point; the mirror law is re-solved
-    there for the predicted incoming velocity (with ``aiming``, the physics profile's aiming
+    there for the predicted incoming velocity (with ``aiming``, default ``aiming_model()``: the
+    measured contact under the default profile; the physics profile's aiming
     model, and the balls' ``spin`` where the model knows the contact) and a return of
     ``flight_time`` s (default: the library's); IK starts from the primitive's ``q_hit``.
     """
@@ -113,6 +114,8 @@ def generalize_strokes(
     point = _generalized_point(library, indices, position, radius)
     if flight_time is None:
         flight_time = library_flight_time(library)
+    if aiming is None:
+        aiming = aiming_model()
     aim = aim_return(point, velocity, default_target(point), flight_time, model=aiming, spin=spin)
     backhand = np.array([library[i].stroke == "backhand" for i in indices])
     face = np.where(backhand[:, None], -aim.normal, aim.normal)
@@ -220,7 +223,7 @@ def plan_strokes(
     stimulus: Stimulus,
     *,
     generalize: bool = True,
-    aiming: AimingModel = LEGACY_AIMING,
+    aiming: AimingModel | None = None,
 ) -> StrokePlan:
     """Choose hitting configurations and timing for each episode (see the module docstring)."""
     indices = np.asarray(indices, dtype=int)
