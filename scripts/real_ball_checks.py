@@ -58,14 +58,9 @@ def landing(library, incoming) -> dict:
     nearest = _nearest(library, incoming.stimulus, 1)[:, 0]
     out = {}
     for name, model in (("frictionless", LEGACY_AIMING), ("contact", aiming_model())):
-        keep = episodes.aiming_model
-        episodes.aiming_model = lambda physics, m=model: m
-        try:
-            result = episodes.simulate_episodes(
-                library, incoming.balls, nearest, stimulus=incoming.stimulus
-            ).outcomes
-        finally:
-            episodes.aiming_model = keep
+        result = episodes.simulate_episodes(
+            library, incoming.balls, nearest, stimulus=incoming.stimulus, aiming=model
+        ).outcomes
         plan = plan_strokes(library, nearest, incoming.stimulus, aiming=model)
         returned = result.label == Outcome.RETURNED
         error = np.linalg.norm(result.landing_point[:, :2] - plan.target[:, :2], axis=1)

@@ -21,6 +21,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from tabletennis.evaluation import wilson_interval  # noqa: E402
 from tabletennis.io.files import atomic_write_text  # noqa: E402
 from tabletennis.io.plots import curve_panels  # noqa: E402
 
@@ -31,16 +32,6 @@ RUNS = (
     ("rally", "plain REPS from distance", "rally-distance", "rally"),
     ("default", "plain REPS", "default-plain", "default"),
 )
-
-
-def _wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """95% Wilson interval of a success rate."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = successes / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (float(centre - half), float(centre + half))
 
 
 def _read(path: Path) -> dict | None:
@@ -107,7 +98,7 @@ def _evaluation(doc: dict) -> dict:
     return {
         "episodes": n,
         "success_rate": rate,
-        "ci95": list(_wilson(round(rate * n), n)),
+        "ci95": list(wilson_interval(round(rate * n), n)),
         "outcomes": {k: v for k, v in doc.get("outcomes", {}).items() if v},
     }
 
@@ -117,7 +108,7 @@ def _pool(evaluations: list[dict]) -> dict | None:
         return None
     n = sum(e["episodes"] for e in evaluations)
     k = sum(round(e["success_rate"] * e["episodes"]) for e in evaluations)
-    return {"episodes": n, "success_rate": k / n, "ci95": list(_wilson(k, n))}
+    return {"episodes": n, "success_rate": k / n, "ci95": list(wilson_interval(k, n))}
 
 
 def main(argv: list[str] | None = None) -> int:

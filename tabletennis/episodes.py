@@ -23,6 +23,7 @@ from tabletennis.io.rendering import write_episode_video
 from tabletennis.physics.arm import obstacle_boxes
 from tabletennis.physics.balls import BallStates, Stimulus
 from tabletennis.physics.constants import TIMESTEP
+from tabletennis.physics.flight import AimingModel
 from tabletennis.physics.outcomes import EpisodeOutcomes, Outcome
 from tabletennis.physics.paddle_contact import aiming_model
 from tabletennis.physics.profiles import get_profile
@@ -88,6 +89,7 @@ def simulate_episodes(
     keep_states: bool = False,
     state_stride: int = 1,
     full_horizon: bool = False,
+    aiming: AimingModel | None = None,
     progress: ProgressFn | None = None,
 ) -> SimulationResult:
     """Simulate primitive ``indices[n]`` against ball ``n``.
@@ -110,6 +112,8 @@ def simulate_episodes(
         keep_states: Also return the physics states (for recordings; memory N × T × nstate).
         state_stride: Keep every ``state_stride``-th physics step with ``keep_states``.
         full_horizon: Simulate the whole horizon of every episode in the full scene.
+        aiming: What the strokes' returns are aimed with (default ``aiming_model(physics)``,
+            the measured contact; another model only to compare aimings).
         progress: Optional callback ``progress(done, total, info)``.
 
     Returns:
@@ -118,7 +122,7 @@ def simulate_episodes(
     physics = _physics_of(simulator, physics)
     if stimulus is None:
         stimulus = predict_hitting_plane(balls, physics=physics)
-    aiming = aiming_model(physics)
+    aiming = aiming_model(physics) if aiming is None else aiming
     plan = plan_strokes(library, indices, stimulus, generalize=generalize, aiming=aiming)
     invalid = np.asarray(stimulus.valid, dtype=bool) & ~plan.feasible
     own = simulator is None

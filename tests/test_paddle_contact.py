@@ -70,12 +70,7 @@ def _checks():
 def rally_case():
     library = default_library()
     incoming = launch("rally", 50, 2024)
-    stim = incoming.stimulus
-    hp = library.hitting_points
-    d = np.hypot(
-        hp[None, :, 1] - stim.position[:, None, 1], hp[None, :, 2] - stim.position[:, None, 2]
-    )
-    return library, incoming, d.argmin(axis=1)
+    return library, incoming, _checks()._nearest(library, incoming.stimulus, 1)[:, 0]
 
 
 def test_the_aiming_lands_real_balls_near_their_targets(rally_case):

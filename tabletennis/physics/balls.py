@@ -59,6 +59,16 @@ class BallStates:
         )
 
 
+def world_spin(quaternion: np.ndarray, local: np.ndarray) -> np.ndarray:
+    """World-frame spins (N, 3) of balls with orientations ``quaternion`` (N, 4, w x y z).
+
+    A free joint's ``qvel`` holds the angular velocity ``local`` (N, 3) in the ball's own frame.
+    """
+    w, q = quaternion[:, :1], quaternion[:, 1:]
+    t = 2.0 * np.cross(q, local)
+    return local + w * t + np.cross(q, t)
+
+
 #: Steps between the kept states of a predicted ball flight (``BallFlight.states``).
 FLIGHT_STRIDE = 8
 

@@ -28,6 +28,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from tabletennis.physics.balls import world_spin
 from tabletennis.physics.constants import BALL_RADIUS
 from tabletennis.physics.flight import AimingModel
 from tabletennis.physics.profiles import DEFAULT_PROFILE, get_profile
@@ -116,13 +117,6 @@ class ContactSamples:
     spin_out: np.ndarray
 
 
-def _rotate(quaternion: np.ndarray, vector: np.ndarray) -> np.ndarray:
-    """Rotate vectors (N, 3) by unit quaternions (N, 4) (w, x, y, z)."""
-    w, q = quaternion[:, :1], quaternion[:, 1:]
-    t = 2.0 * np.cross(q, vector)
-    return vector + w * t + np.cross(q, t)
-
-
 def measure_paddle_contact(
     count: int = 400, seed: int = 0, physics: str = DEFAULT_PROFILE
 ) -> ContactSamples:
@@ -188,7 +182,7 @@ def measure_paddle_contact(
     left = touched & (last + _AFTER < _STEPS)
     quat = after[:, ball_q[3:]]
     v_out = np.where(left[:, None], after[:, ball_v[:3]], np.nan)
-    w_out = np.where(left[:, None], _rotate(quat, after[:, ball_v[3:]]), np.nan)
+    w_out = np.where(left[:, None], world_spin(quat, after[:, ball_v[3:]]), np.nan)
     return ContactSamples(normal, paddle_v, v_in, spin, v_out, w_out)
 
 

@@ -26,7 +26,7 @@ from tabletennis.physics.arm import (
     arm_model,
     clearance,
 )
-from tabletennis.physics.balls import FLIGHT_STRIDE, Stimulus
+from tabletennis.physics.balls import FLIGHT_STRIDE, Stimulus, world_spin
 from tabletennis.physics.constants import EPISODE_HORIZON, HITTING_PLANE_X, TIMESTEP
 from tabletennis.physics.flight import AimingModel
 from tabletennis.physics.paddle_contact import aiming_model
@@ -210,11 +210,8 @@ def hitting_states(
 
 
 def _world_spin(states: np.ndarray) -> np.ndarray:
-    """World-frame spins (N, 3) of ball states (N, 13): qvel holds them in the ball's frame."""
-    quaternion, local = states[:, 3:7], states[:, 10:13]
-    w, q = quaternion[:, :1], quaternion[:, 1:]
-    t = 2.0 * np.cross(q, local)
-    return local + w * t + np.cross(q, t)
+    """World-frame spins (N, 3) of kept ball states (N, 13: ``qpos`` then ``qvel``)."""
+    return world_spin(states[:, 3:7], states[:, 10:13])
 
 
 def plan_strokes(
