@@ -353,6 +353,16 @@ class EnacLearner:
         return policy
 
 
+def _posterior(state: State) -> LinearPosterior:
+    """The per-primitive posterior (A, b) a Thompson or LinUCB state holds."""
+    return LinearPosterior(state["precision"], state["shift"])
+
+
+def _posterior_state(posterior: LinearPosterior) -> State:
+    """The learner state (checkpointed arrays) of a posterior."""
+    return {"precision": posterior.precision, "shift": posterior.shift}
+
+
 @dataclass(frozen=True)
 class ThompsonLearner:
     """Linear Thompson sampling over the primitives; state: the posterior (A, b).
@@ -377,17 +387,13 @@ class ThompsonLearner:
             if not (value > 0 and np.isfinite(value)):
                 raise UsageError(f"Thompson {label} must be > 0, got {value}")
 
-    def _posterior(self, state: State) -> LinearPosterior:
-        return LinearPosterior(state["precision"], state["shift"])
-
     def initial_state(self, weights: np.ndarray) -> State:  # noqa: D102
-        prior = LinearPosterior.prior(np.zeros_like(weights), self.prior_precision)
-        return {"precision": prior.precision, "shift": prior.shift}
+        return _posterior_state(LinearPosterior.prior(np.zeros_like(weights), self.prior_precision))
 
     def update(  # noqa: D102
         self, weights: np.ndarray, state: State, batch: Batch, rng: np.random.Generator
     ) -> LearnerStep:
-        posterior = self._posterior(state).update(
+        posterior = _posterior(state).update(
             batch.phi, batch.actions, batch.rewards, self.noise_variance
         )
         new = posterior.sample(rng) / self.temperature
@@ -399,11 +405,10 @@ class ThompsonLearner:
             "skipped": False,
             "reason": "",
         }
-        return LearnerStep(new, {"precision": posterior.precision, "shift": posterior.shift},
-                           diagnostics)  # fmt: skip
+        return LearnerStep(new, _posterior_state(posterior), diagnostics)
 
     def final_weights(self, weights: np.ndarray, state: State) -> np.ndarray:  # noqa: D102
-        return self._posterior(state).mean / self.temperature
+        return _posterior(state).mean / self.temperature
 
     def behaviour(self, policy: GatingPolicy, state: State) -> GatingPolicy:  # noqa: D102
         return policy
@@ -431,12 +436,8 @@ class LinUcbLearner:
             if not (value > 0 and np.isfinite(value)):
                 raise UsageError(f"LinUCB {label} must be > 0, got {value}")
 
-    def _posterior(self, state: State) -> LinearPosterior:
-        return LinearPosterior(state["precision"], state["shift"])
-
     def initial_state(self, weights: np.ndarray) -> State:  # noqa: D102
-        prior = LinearPosterior.prior(np.zeros_like(weights), self.ridge)
-        return {"precision": prior.precision, "shift": prior.shift}
+        return _posterior_state(LinearPosterior.prior(np.zeros_like(weights), self.ridge))
 
     def behaviour(self, policy: GatingPolicy, state: State) -> BonusGating:
         """softmax(W φ + (α / τ) √(φᵀ A_i⁻¹ φ)), W = μ / τ (the initial W before any update)."""
@@ -446,7 +447,7 @@ class LinUcbLearner:
     def update(  # noqa: D102
         self, weights: np.ndarray, state: State, batch: Batch, rng: np.random.Generator
     ) -> LearnerStep:
-        posterior = self._posterior(state).update(batch.phi, batch.actions, batch.rewards, 1.0)
+        posterior = _posterior(state).update(batch.phi, batch.actions, batch.rewards, 1.0)
         new = posterior.mean / self.temperature
         scale = self.alpha / self.temperature
         old_cov, new_cov = np.linalg.inv(state["precision"]), np.linalg.inv(posterior.precision)
@@ -462,8 +463,7 @@ class LinUcbLearner:
             "skipped": False,
             "reason": "",
         }
-        return LearnerStep(new, {"precision": posterior.precision, "shift": posterior.shift},
-                           diagnostics)  # fmt: skip
+        return LearnerStep(new, _posterior_state(posterior), diagnostics)
 
     def final_weights(self, weights: np.ndarray, state: State) -> np.ndarray:  # noqa: D102
         return weights  # μ / τ after the first update: the gating without the bonus
