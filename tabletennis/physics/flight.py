@@ -17,6 +17,8 @@ if TYPE_CHECKING:
     from tabletennis.physics.paddle_contact import PaddleResponse
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
+#: Row orders that give a cross product of (3, N) columns: (a x b)_i = a_j b_k - a_k b_j.
+_NEXT, _AFTER_NEXT = [1, 2, 0], [2, 0, 1]
 
 
 @dataclass(frozen=True)
@@ -42,16 +44,30 @@ class FlightModel:
 
     def acceleration(self, v: np.ndarray, w: np.ndarray | None) -> np.ndarray:
         """Linear acceleration (N, 3) at velocities ``v`` and spins ``w`` (None: no spin)."""
-        speed = np.linalg.norm(v, axis=-1, keepdims=True)
-        a = GRAVITY - (self.drag * speed + self.linear_drag) * v
-        if w is not None and self.lift != 0.0:
-            a = a + self.lift * np.cross(w, v)
-        return a
+        spin = None if w is None else np.asarray(w, dtype=float).T
+        return self.acceleration_columns(np.asarray(v, dtype=float).T, spin).T
 
     def spin_rate(self, w: np.ndarray) -> np.ndarray:
         """Spin change (N, 3) per second at spins ``w``."""
-        rate = self.spin_decay * np.linalg.norm(w, axis=-1, keepdims=True)
+        return self.spin_rate_columns(np.asarray(w, dtype=float).T).T
+
+    def acceleration_columns(self, v: np.ndarray, w: np.ndarray | None) -> np.ndarray:
+        """``acceleration`` on (3, N) columns (x, y, z rows), the layout ``fly`` integrates."""
+        speed = np.sqrt(_sum_of_rows(v * v))
+        a = GRAVITY[:, None] - (self.drag * speed + self.linear_drag) * v
+        if w is not None and self.lift != 0.0:
+            a = a + self.lift * (w[_NEXT] * v[_AFTER_NEXT] - w[_AFTER_NEXT] * v[_NEXT])
+        return a
+
+    def spin_rate_columns(self, w: np.ndarray) -> np.ndarray:
+        """``spin_rate`` on (3, N) columns."""
+        rate = self.spin_decay * np.sqrt(_sum_of_rows(w * w))
         return -(rate + self.linear_spin_decay) * w
+
+
+def _sum_of_rows(x: np.ndarray) -> np.ndarray:
+    """``x[0] + x[1] + x[2]`` of (3, N) columns: a row norm's sum, in the order numpy adds it."""
+    return x[0] + x[1] + x[2]
 
 
 #: Spin the paddle gives a return, as a fraction of rolling on the incoming velocity along the
@@ -104,30 +120,38 @@ def fly(
     """
     p = np.array(position, dtype=float, ndmin=2)
     v = np.array(velocity, dtype=float, ndmin=2)
-    w = None if spin is None else np.broadcast_to(np.asarray(spin, dtype=float), p.shape)
-    h = np.broadcast_to(np.asarray(duration, dtype=float), p.shape[:1])[:, None] / n
-    acc = model.acceleration
-    ps, vs = [p], [v]
+    h = np.broadcast_to(np.asarray(duration, dtype=float), p.shape[:1]) / n
+    half, sixth = 0.5 * h, h / 6
+    # the state as columns: rows 0-2 position, 3-5 velocity, 6-8 spin (without spin: 6 rows)
+    y = np.concatenate([p.T, v.T] + ([] if spin is None else [_spin_columns(spin, p.shape)]))
+    spinning = spin is not None
+
+    def rate(stage: np.ndarray, w_lift: np.ndarray | None) -> np.ndarray:
+        k = np.empty_like(stage)
+        k[0:3] = stage[3:6]
+        k[3:6] = model.acceleration_columns(stage[3:6], w_lift)
+        if spinning:
+            k[6:9] = model.spin_rate_columns(stage[6:9])
+        return k
+
+    positions, velocities = [p], [v]
     for _ in range(n):  # over integration steps; every step is a whole-batch operation
-        if w is None:
-            w1 = w2 = w4 = None
-        else:
-            k1w = model.spin_rate(w)
-            k2w = model.spin_rate(w + 0.5 * h * k1w)
-            k3w = model.spin_rate(w + 0.5 * h * k2w)
-            k4w = model.spin_rate(w + h * k3w)
-            w1, w2, w4 = w, w + 0.5 * h * k1w, w + h * k3w
-        k1v, k1p = acc(v, w1), v
-        k2v, k2p = acc(v + 0.5 * h * k1v, w2), v + 0.5 * h * k1v
-        k3v, k3p = acc(v + 0.5 * h * k2v, w2), v + 0.5 * h * k2v
-        k4v, k4p = acc(v + h * k3v, w4), v + h * k3v
-        p = p + h / 6 * (k1p + 2 * k2p + 2 * k3p + k4p)
-        v = v + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
-        if w is not None:
-            w = w + h / 6 * (k1w + 2 * k2w + 2 * k3w + k4w)
-        ps.append(p)
-        vs.append(v)
-    return np.stack(ps, axis=1), np.stack(vs, axis=1)
+        k1 = rate(y, y[6:9] if spinning else None)
+        y2 = y + half * k1
+        k2 = rate(y2, y2[6:9] if spinning else None)
+        # the third stage's lift uses the second stage's spin (the model's integration rule)
+        k3 = rate(y + half * k2, y2[6:9] if spinning else None)
+        y4 = y + h * k3
+        k4 = rate(y4, y4[6:9] if spinning else None)
+        y = y + sixth * (k1 + 2 * k2 + 2 * k3 + k4)
+        positions.append(y[0:3].T)
+        velocities.append(y[3:6].T)
+    return np.stack(positions, axis=1), np.stack(velocities, axis=1)
+
+
+def _spin_columns(spin: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """Spins broadcast to the batch's (N, 3), as (3, N) columns."""
+    return np.broadcast_to(np.asarray(spin, dtype=float), shape).T
 
 
 def outgoing_velocity(
