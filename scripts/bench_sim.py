@@ -45,7 +45,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from tabletennis.backends import LocalBackend
+from tabletennis.backends import LocalBackend, ProcessBackend
 from tabletennis.episodes import controls_from_plan, plan_strokes, simulate_episodes, stroke_window
 from tabletennis.evaluation import BallSource, play_policy
 from tabletennis.physics import scene
@@ -82,14 +82,33 @@ class Rig:
         self.datas = [mujoco.MjData(model) for _ in range(nthread)]
         self.runner = rollout.Rollout(nthread=nthread if nthread > 1 else 0)
         self.sim = BatchSimulator(model, nthread=nthread, chunk_size=chunk_size)
-        self.backend = LocalBackend(threads=nthread)
-        self.backend.simulator()
+        # one core: this process; several: a worker process per core (``ProcessBackend``), so
+        # that stroke planning and the decisive checks run on every core too; the threaded
+        # local backend is measured beside it
+        self.threaded = LocalBackend(threads=nthread)
+        self.threaded.simulator()
+        self.backend = self.threaded if nthread == 1 else ProcessBackend(workers=nthread)
+
+    def warm_up(self, policy, library, seed: int) -> None:
+        """Start the worker processes (imports, contact fit) before anything is timed."""
+        if self.backend is not self.threaded:
+            n = 4 * self.nthread
+            play_policy(
+                policy,
+                library,
+                episodes=n,
+                source=BallSource(),
+                seed_key=[seed, 99],
+                batch_size=n,
+                backend=self.backend,
+            )
 
     def close(self) -> None:
         """Stop the pools."""
         self.runner.close()
         self.sim.close()
         self.backend.close()
+        self.threaded.close()
 
 
 def raw_rollout(rig: Rig, init: np.ndarray, ctrl: np.ndarray | None) -> dict:
@@ -103,9 +122,21 @@ def raw_rollout(rig: Rig, init: np.ndarray, ctrl: np.ndarray | None) -> dict:
 
 
 def pipeline(
-    rig: Rig, policy, library, episodes: int, batch_size: int, seed: int, full_horizon: bool
+    rig: Rig,
+    policy,
+    library,
+    episodes: int,
+    batch_size: int,
+    seed: int,
+    full_horizon: bool,
+    threaded: bool = False,
 ) -> dict:
-    """``play_policy`` on the rig's local backend: episodes per wall and per CPU second."""
+    """``play_policy`` on the rig's backend (or its threaded local one): episodes per second.
+
+    Per wall second, and per CPU second of this process (None with worker processes, whose
+    CPU this process does not see).
+    """
+    backend = rig.threaded if threaded else rig.backend
     t0, c0 = time.perf_counter(), time.process_time()
     played = play_policy(
         policy,
@@ -114,11 +145,16 @@ def pipeline(
         source=BallSource(),
         seed_key=[seed],
         batch_size=batch_size,
-        backend=rig.backend,
+        backend=backend,
         full_horizon=full_horizon,
     )
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    return {"wall": episodes / wall, "cpu": episodes / cpu, "success": float(played.reward.mean())}
+    own = backend is rig.threaded
+    return {
+        "wall": episodes / wall,
+        "cpu": episodes / cpu if own else None,
+        "success": float(played.reward.mean()),
+    }
 
 
 def stages(policy, library, episodes: int, seed: int, model) -> tuple[dict, np.ndarray, tuple]:
@@ -208,6 +244,7 @@ def main() -> None:
                 "pipe_cpu",
                 "full_pipe",
                 "full_pipe_cpu",
+                "threaded_pipe",
             )  # fmt: skip
         }
         for m in modes
@@ -217,6 +254,7 @@ def main() -> None:
     for mode, cores in modes.items():
         pin(cores)
         rigs[mode] = Rig(model, args.episodes, len(cores), args.chunk_size)
+        rigs[mode].warm_up(policy, library, args.seed)
     for _ in range(args.repeats):
         for mode, cores in modes.items():
             pin(cores)
@@ -232,6 +270,11 @@ def main() -> None:
                 rig, policy, library, args.episodes, args.batch_size, args.seed, True
             )
             pipe = pipeline(rig, policy, library, args.episodes, args.batch_size, args.seed, False)
+            if rig.backend is not rig.threaded:
+                threaded = pipeline(
+                    rig, policy, library, args.episodes, args.batch_size, args.seed, False, True
+                )
+                runs[mode]["threaded_pipe"].append(threaded["wall"])
             if pipe["success"] != full_pipe["success"]:
                 print(f"note: success {pipe['success']} != full horizon {full_pipe['success']}")
             r = runs[mode]
@@ -242,9 +285,9 @@ def main() -> None:
             r["sim"].append(sim["wall"] * EPISODE_STEPS)
             r["sim_cpu"].append(sim["cpu"] * EPISODE_STEPS)
             r["pipe"].append(pipe["wall"] * EPISODE_STEPS)
-            r["pipe_cpu"].append(pipe["cpu"] * EPISODE_STEPS)
+            r["pipe_cpu"].append(pipe["cpu"] and pipe["cpu"] * EPISODE_STEPS)
             r["full_pipe"].append(full_pipe["wall"] * EPISODE_STEPS)
-            r["full_pipe_cpu"].append(full_pipe["cpu"] * EPISODE_STEPS)
+            r["full_pipe_cpu"].append(full_pipe["cpu"] and full_pipe["cpu"] * EPISODE_STEPS)
     for rig in rigs.values():
         rig.close()
     pin(all_cores)
@@ -273,8 +316,14 @@ def main() -> None:
         limit, same, pipe_steps, full_steps = (
             max(r[k]) for k in ("zero", "same", "pipe", "full_pipe")
         )
+        cpu = None not in r["pipe_cpu"]  # the CPU time of this process is all of it
+
+        def cpu_ratio(a: str, b: str, r=r, cpu=cpu) -> float | None:
+            return max(r[a]) / max(r[b]) if cpu else None
+
         results[mode] = {
             "threads": len(modes[mode]),
+            "backend": "local" if cpu else f"processes ({len(modes[mode])} workers)",
             "limit_steps_per_second": summary(r["zero"]),
             "same_controls_steps_per_second": summary(r["same"]),
             "simulator_steps_per_second": summary(r["sim"]),
@@ -282,7 +331,7 @@ def main() -> None:
             "pipeline_episodes_per_second": pipe_steps / EPISODE_STEPS,
             "full_horizon_pipeline_episodes_per_second": full_steps / EPISODE_STEPS,
             "pipeline_speedup_over_full_horizon": pipe_steps / full_steps,
-            "pipeline_speedup_over_full_horizon_cpu": max(r["pipe_cpu"]) / max(r["full_pipe_cpu"]),
+            "pipeline_speedup_over_full_horizon_cpu": cpu_ratio("pipe_cpu", "full_pipe_cpu"),
             "pipeline_speedup_over_full_horizon_median": statistics.median(r["pipe"])
             / statistics.median(r["full_pipe"]),
             "full_horizon_pipeline_over_limit": full_steps / limit,
@@ -292,12 +341,18 @@ def main() -> None:
             "same_controls_over_limit": same / limit,
             "simulator_over_same_controls": max(r["sim"]) / same,
             # CPU time: less sensitive to other processes (one core: a fraction of the work)
-            "pipeline_over_limit_cpu": max(r["pipe_cpu"]) / max(r["zero_cpu"]),
-            "pipeline_over_same_controls_cpu": max(r["pipe_cpu"]) / max(r["same_cpu"]),
+            "pipeline_over_limit_cpu": cpu_ratio("pipe_cpu", "zero_cpu"),
+            "pipeline_over_same_controls_cpu": cpu_ratio("pipe_cpu", "same_cpu"),
             "simulator_over_same_controls_cpu": max(r["sim_cpu"]) / max(r["same_cpu"]),
         }
     if "all" in modes:
         one, many = results["1_core"], results["all"]
+        # the same decisive pipeline on this process's threads (the local backend)
+        threaded = max(runs["all"]["threaded_pipe"])
+        many["threaded_local_pipeline_episodes_per_second"] = threaded
+        many["threaded_local_pipeline_over_limit"] = (
+            threaded * EPISODE_STEPS / max(runs["all"]["zero"])
+        )
         results["speedup_limit"] = (
             many["limit_steps_per_second"]["best"] / one["limit_steps_per_second"]["best"]
         )
@@ -329,6 +384,10 @@ def main() -> None:
         f"{args.episodes} episodes of {EPISODE_STEPS} steps (batches of {args.batch_size}), "
         f"best of {args.repeats}, load average {results['load_average_1min']:.1f}"
     )
+
+    def cpu(value: float | None) -> str:
+        return "n/a" if value is None else f"{value:.2f}"
+
     for mode in modes:
         r = results[mode]
         print(
@@ -338,12 +397,12 @@ def main() -> None:
             f"{r['simulator_steps_per_second']['best']:,.0f}, pipeline "
             f"{r['pipeline_steps_per_second']['best']:,.0f} steps/s = "
             f"{r['pipeline_episodes_per_second']:.1f} episodes/s; pipeline/limit "
-            f"{r['pipeline_over_limit']:.3f} (CPU {r['pipeline_over_limit_cpu']:.3f}), "
+            f"{r['pipeline_over_limit']:.3f} (CPU {cpu(r['pipeline_over_limit_cpu'])}), "
             f"pipeline/same controls {r['pipeline_over_same_controls']:.3f}; full-horizon "
             f"pipeline {r['full_horizon_pipeline_episodes_per_second']:.1f} episodes/s "
             f"(pipeline/limit {r['full_horizon_pipeline_over_limit']:.3f}); decisive/full "
             f"x{r['pipeline_speedup_over_full_horizon']:.2f} "
-            f"(CPU x{r['pipeline_speedup_over_full_horizon_cpu']:.2f})"
+            f"(CPU x{cpu(r['pipeline_speedup_over_full_horizon_cpu'])}), {r['backend']}"
         )
     if "speedup_limit" in results:
         print(

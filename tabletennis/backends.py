@@ -1,15 +1,26 @@
-"""Where batches of episodes run: ``LocalBackend`` plays them in this process.
+"""Where batches of episodes run: in this process, in worker processes, or on Ray.
 
 Evaluation and training draw every random number (serves, primitive choices) in the calling
 process, from ``numpy.random.default_rng([seed, ..., batch])``, and hand the backend finished
 ``EpisodeBatch`` jobs (balls, chosen primitives, predicted stimulus). A backend only simulates,
-so results do not depend on which backend ran them, how many threads it used or how it chunked
-the work. A Ray backend offers the same ``play_batches`` method.
+so results do not depend on which backend ran them, how many threads or processes it used or
+how it split the work.
+
+- ``LocalBackend`` plays the batches in this process; MuJoCo's rollouts use one thread per core,
+  but stroke planning and the decisive simulation's checks between segments are Python, which
+  runs on one core.
+- ``ProcessBackend`` plays them in worker processes on this machine, one single-threaded
+  simulator each, splitting a batch between the workers when there are fewer batches than
+  workers: all of the pipeline after the draw runs on every core.
+- ``tabletennis.ray_backend.RayBackend`` sends them to a Ray cluster.
 """
 
 from __future__ import annotations
 
+import math
+import multiprocessing
 from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -19,6 +30,7 @@ from tabletennis.episodes import play_episodes
 from tabletennis.physics.balls import BallStates, Stimulus
 from tabletennis.physics.outcomes import EpisodeOutcomes
 from tabletennis.physics.profiles import DEFAULT_PROFILE
+from tabletennis.physics.runtime import default_threads
 from tabletennis.physics.simulator import BatchSimulator
 from tabletennis.primitives.library import PrimitiveLibrary
 
@@ -113,6 +125,161 @@ class LocalBackend:
         for simulator in self._simulators.values():
             simulator.close()
         self._simulators.clear()
+
+
+# One simulator per worker process, thread count and physics profile, reused by its tasks
+# (worker processes of ``ProcessBackend`` and of the Ray backend).
+_WORKER_SIMULATORS: dict[tuple[int, str], BatchSimulator] = {}
+
+
+def worker_simulator(threads: int, physics: str) -> BatchSimulator:
+    """This process's ``BatchSimulator`` with ``threads`` threads under a physics profile."""
+    sim = _WORKER_SIMULATORS.get((threads, physics))
+    if sim is None:
+        sim = BatchSimulator(nthread=threads, physics=physics)
+        _WORKER_SIMULATORS[(threads, physics)] = sim
+    return sim
+
+
+def play_batch(
+    library: PrimitiveLibrary,
+    batch: EpisodeBatch,
+    generalize: bool,
+    threads: int,
+    full_horizon: bool = False,
+) -> EpisodeOutcomes:
+    """Play one batch on this process's simulator; the body of a worker's task.
+
+    Args:
+        library: the primitive library.
+        batch: the episodes (balls, chosen primitives, predicted stimulus, physics profile).
+        generalize: adapt the chosen primitives to the predicted balls.
+        threads: simulation threads (the CPUs the task holds).
+        full_horizon: simulate every episode's whole horizon (the reference).
+
+    Returns:
+        The batch's ``EpisodeOutcomes``.
+    """
+    return play_episodes(
+        library,
+        batch.balls,
+        np.asarray(batch.indices),
+        stimulus=batch.stimulus,
+        generalize=generalize,
+        simulator=worker_simulator(threads, batch.physics),
+        full_horizon=full_horizon,
+    )
+
+
+def split_batch(batch: EpisodeBatch, size: int | None) -> list[EpisodeBatch]:
+    """Consecutive slices of at most ``size`` episodes (the batch itself when ``size`` is None)."""
+    n = len(batch.indices)
+    if size is None or n <= size:
+        return [batch]
+    parts = []
+    for lo in range(0, n, size):
+        sl = slice(lo, min(lo + size, n))
+        stimulus = None if batch.stimulus is None else batch.stimulus.subset(sl)
+        indices = np.asarray(batch.indices)[sl]
+        parts.append(EpisodeBatch(batch.balls.subset(sl), indices, stimulus, batch.physics))
+    return parts
+
+
+def gather_parts(
+    owner: Sequence[int], parts: Sequence[EpisodeOutcomes], batches: int
+) -> list[EpisodeOutcomes]:
+    """Reassemble the outcomes of the parts of ``batches`` batches (``owner[i]``: part i's)."""
+    results: list[list[EpisodeOutcomes]] = [[] for _ in range(batches)]
+    for b, part in zip(owner, parts, strict=True):
+        results[b].append(part)
+    return [r[0] if len(r) == 1 else EpisodeOutcomes.concatenate(r) for r in results]
+
+
+class ProcessBackend:
+    """Plays batches in worker processes on this machine (``spawn``ed once, then reused).
+
+    Each worker plays whole batches, or slices of them when a round has fewer batches than
+    workers (training's one batch per iteration), on its own single-threaded simulator, so the
+    Python of stroke planning and of the decisive simulation runs on every core, not only the
+    rollouts. The results are ``LocalBackend``'s, bit for bit. A worker's start-up (imports and
+    the paddle-contact fit, a few seconds) is paid once per backend.
+
+    Args:
+        workers: worker processes (None: one per core).
+        threads_per_worker: simulation threads of each worker's simulator.
+    """
+
+    def __init__(self, workers: int | None = None, threads_per_worker: int = 1) -> None:
+        self.workers = default_threads() if workers is None else int(workers)
+        if self.workers < 1 or threads_per_worker < 1:
+            raise ValueError(
+                f"workers and threads_per_worker must be >= 1, got {workers}, {threads_per_worker}"
+            )
+        self.threads_per_worker = int(threads_per_worker)
+        self._pool: ProcessPoolExecutor | None = None
+
+    @property
+    def batches_per_round(self) -> int:
+        """Batches to hand over at once: two per worker keep every worker busy."""
+        return 2 * self.workers
+
+    def pool(self) -> ProcessPoolExecutor:
+        """The (lazily started) pool of worker processes."""
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(
+                self.workers, mp_context=multiprocessing.get_context("spawn")
+            )
+        return self._pool
+
+    def play_batches(
+        self,
+        library: PrimitiveLibrary,
+        batches: Sequence[EpisodeBatch],
+        *,
+        generalize: bool = True,
+        full_horizon: bool = False,
+        progress: Progress | None = None,
+    ) -> list[EpisodeOutcomes]:
+        """Simulate every batch on the workers; one ``EpisodeOutcomes`` per batch, in order.
+
+        ``progress(done, len(batches), {})`` is called as batches complete (in any order).
+        """
+        pool = self.pool()
+        owner: list[int] = []
+        futures: list[Future] = []
+        for b, batch in enumerate(batches):
+            size = None
+            if len(batches) < self.workers:
+                size = max(1, math.ceil(len(batch.indices) / self.workers))
+            for part in split_batch(batch, size):
+                args = (library, part, generalize, self.threads_per_worker, full_horizon)
+                futures.append(pool.submit(play_batch, *args))
+                owner.append(b)
+        remaining = np.bincount(owner, minlength=len(batches)) if owner else np.zeros(0, int)
+        index = {future: i for i, future in enumerate(futures)}
+        pending, done = set(futures), 0
+        try:
+            while pending:
+                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for future in finished:
+                    future.result()  # raise a worker's error here
+                    b = owner[index[future]]
+                    remaining[b] -= 1
+                    if remaining[b] == 0:
+                        done += 1
+                        if progress is not None:
+                            progress(done, len(batches), {})
+        except BaseException:
+            for future in pending:
+                future.cancel()
+            raise
+        return gather_parts(owner, [f.result() for f in futures], len(batches))
+
+    def close(self) -> None:
+        """Stop the worker processes (a later batch starts new ones)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
 
 
 def play_split(

@@ -26,11 +26,9 @@ from typing import Any
 
 import numpy as np
 
-from tabletennis.backends import EpisodeBatch, Progress
-from tabletennis.episodes import play_episodes
+from tabletennis.backends import EpisodeBatch, Progress, gather_parts, play_batch, split_batch
 from tabletennis.errors import UsageError
 from tabletennis.physics.outcomes import EpisodeOutcomes
-from tabletennis.physics.simulator import BatchSimulator
 from tabletennis.primitives.library import PrimitiveLibrary
 
 #: The message when ray cannot be imported.
@@ -40,9 +38,6 @@ RAY_MISSING = (
 )
 #: Seconds to wait for a TCP connection to the cluster's address before giving up.
 CONNECT_TIMEOUT = 5.0
-
-# One simulator per worker process, thread count and physics profile, reused by its tasks.
-_WORKER_SIMULATORS: dict[tuple[int, str], BatchSimulator] = {}
 
 
 def import_ray() -> Any:
@@ -90,59 +85,6 @@ def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
             f"cannot reach the Ray cluster at {address} ({reason}); start one with "
             "'ray start --head' and pass the address it prints"
         ) from None
-
-
-def worker_simulator(threads: int, physics: str) -> BatchSimulator:
-    """This process's ``BatchSimulator`` with ``threads`` threads under a physics profile."""
-    sim = _WORKER_SIMULATORS.get((threads, physics))
-    if sim is None:
-        sim = BatchSimulator(nthread=threads, physics=physics)
-        _WORKER_SIMULATORS[(threads, physics)] = sim
-    return sim
-
-
-def play_batch(
-    library: PrimitiveLibrary,
-    batch: EpisodeBatch,
-    generalize: bool,
-    threads: int,
-    full_horizon: bool = False,
-) -> EpisodeOutcomes:
-    """Play one batch on this process's simulator; the body of a Ray task.
-
-    Args:
-        library: the primitive library.
-        batch: the episodes (balls, chosen primitives, predicted stimulus, physics profile).
-        generalize: adapt the chosen primitives to the predicted balls.
-        threads: simulation threads (the CPUs the task holds).
-        full_horizon: simulate every episode's whole horizon (the reference).
-
-    Returns:
-        The batch's ``EpisodeOutcomes``.
-    """
-    return play_episodes(
-        library,
-        batch.balls,
-        np.asarray(batch.indices),
-        stimulus=batch.stimulus,
-        generalize=generalize,
-        simulator=worker_simulator(threads, batch.physics),
-        full_horizon=full_horizon,
-    )
-
-
-def split_batch(batch: EpisodeBatch, size: int | None) -> list[EpisodeBatch]:
-    """Consecutive slices of at most ``size`` episodes (the batch itself when ``size`` is None)."""
-    n = len(batch.indices)
-    if size is None or n <= size:
-        return [batch]
-    parts = []
-    for lo in range(0, n, size):
-        sl = slice(lo, min(lo + size, n))
-        stimulus = None if batch.stimulus is None else batch.stimulus.subset(sl)
-        indices = np.asarray(batch.indices)[sl]
-        parts.append(EpisodeBatch(batch.balls.subset(sl), indices, stimulus, batch.physics))
-    return parts
 
 
 class RayBackend:
@@ -268,10 +210,7 @@ class RayBackend:
                     done += 1
                     if progress is not None:
                         progress(done, len(batches), {})
-        results: list[list[Any]] = [[] for _ in batches]
-        for i, part in enumerate(parts):
-            results[owner[i]].append(part)
-        return [r[0] if len(r) == 1 else EpisodeOutcomes.concatenate(r) for r in results]
+        return gather_parts(owner, parts, len(batches))
 
     def close(self) -> None:
         """Drop the shipped libraries and shut down the Ray instance if this backend started it."""

@@ -396,13 +396,22 @@ def progress_bar(total: int, desc: str, unit: str = "episode", disable: bool = F
 
 
 def add_backend_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add ``--backend {local,ray}`` and ``--address ADDR`` (where batches of episodes run)."""
+    """Add ``--backend {local,processes,ray}``, ``--workers N`` and ``--address ADDR``."""
     parser.add_argument(
         "--backend",
-        choices=("local", "ray"),
+        choices=("local", "processes", "ray"),
         default="local",
-        help="where batches of episodes run: this process, one thread per core (default), or "
-        "Ray workers (needs the ray extra: pip install '.[ray]'); same seed, same results",
+        help="where batches of episodes run: this process, its rollouts on one thread per core "
+        "(default); worker processes on this machine, fastest on several cores for long runs "
+        "(a few seconds to start them); or Ray workers (needs the ray extra: pip install "
+        "'.[ray]'); same seed, same results",
+    )
+    parser.add_argument(
+        "--workers",
+        type=bounded_int(1, MAX_THREADS),
+        default=None,
+        metavar="N",
+        help="with --backend processes: worker processes (default: one per core)",
     )
     parser.add_argument(
         "--address",
@@ -414,23 +423,32 @@ def add_backend_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def backend_from_args(args: argparse.Namespace) -> Backend:
-    """The backend that ``--backend``/``--address`` (and ``--threads``) name; call ``close()``.
+    """The backend that ``--backend``/``--workers``/``--address`` (and ``--threads``) name.
 
-    With ``--backend ray``, ``--threads`` is the number of simulation threads (and CPUs) of each
-    Ray task (default 1: one single-threaded simulator per worker, a worker per CPU).
+    With ``--backend processes`` or ``ray``, ``--threads`` is the number of simulation threads
+    of each worker (default 1: one single-threaded simulator per worker, a worker per core).
+    Call ``close()`` when done.
 
     Raises:
-        UsageError: ``--address`` without ``--backend ray``.
+        UsageError: ``--address`` without ``--backend ray``, ``--workers`` without ``--backend
+            processes``.
     """
     backend = getattr(args, "backend", "local") or "local"
     address = getattr(args, "address", None)
     threads = getattr(args, "threads", None)
+    workers = getattr(args, "workers", None)
+    if address is not None and backend != "ray":
+        raise UsageError("--address needs --backend ray")
+    if workers is not None and backend != "processes":
+        raise UsageError("--workers needs --backend processes")
     if backend == "local":
-        if address is not None:
-            raise UsageError("--address needs --backend ray")
         from tabletennis.backends import LocalBackend
 
         return LocalBackend(threads)
+    if backend == "processes":
+        from tabletennis.backends import ProcessBackend
+
+        return ProcessBackend(workers, threads_per_worker=threads or 1)
     from tabletennis.ray_backend import RayBackend
 
     return RayBackend(address, threads_per_task=threads or 1)
