@@ -85,3 +85,27 @@ def test_the_cli_names_the_process_backend():
         backend_from_args(argparse.Namespace(backend="local", workers=2, threads=None))
     with pytest.raises(ValueError):
         ProcessBackend(workers=0)
+
+
+def test_peak_memory_counts_the_child_processes(tmp_path):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "peak_memory.py"
+    # a parent holding ~40 MB whose child holds ~80 MB: the tree's peak holds both
+    child = "x = bytearray(80_000_000); import time; time.sleep(1.5)"
+    parent = (
+        f"import subprocess, sys; y = bytearray(40_000_000); "
+        f"subprocess.run([sys.executable, '-c', {child!r}], check=True)"
+    )
+    done = subprocess.run(
+        [sys.executable, str(script), "--interval", "0.1", "--", sys.executable, "-c", parent],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    report = json.loads(done.stderr.strip().splitlines()[-1])
+    assert report["returncode"] == 0 and report["most_processes"] >= 2
+    assert report["peak_rss_mb_tree"] > 110 and 35 < report["peak_rss_mb_main"] < 100
