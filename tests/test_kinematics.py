@@ -62,3 +62,33 @@ def test_joint_velocity_moves_paddle_without_rotation():
     lin, ang = paddle_velocity(q, qd)
     np.testing.assert_allclose(lin, v, atol=1e-3)
     np.testing.assert_allclose(ang, 0.0, atol=1e-3)
+
+
+def test_threads_have_their_own_kinematics_data():
+    """Two threads asking for poses at once get each its own answers (no shared MjData)."""
+    import sys
+    import threading
+
+    rng = np.random.default_rng(4)
+    lo, hi = JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1]
+    configs = [lo + (hi - lo) * rng.random((400, 7)) for _ in range(2)]
+    expected = [[paddle_pose(q).position for q in qs] for qs in configs]
+    got: list[list[np.ndarray]] = [[], []]
+    start = threading.Barrier(2)
+
+    def work(k: int) -> None:
+        start.wait()
+        got[k] = [paddle_pose(q).position for q in configs[k]]
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(2)]
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)  # switch threads often, so that a shared MjData would show
+    try:
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        sys.setswitchinterval(interval)
+    for k in range(2):
+        np.testing.assert_array_equal(np.array(got[k]), np.array(expected[k]))

@@ -9,6 +9,7 @@ pseudo-inverse (paddle velocity given, no paddle rotation at the hit).
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import mujoco
@@ -69,14 +70,15 @@ class _Kin:
         return self.jacp[:, :N_JOINTS].copy(), self.jacr[:, :N_JOINTS].copy()
 
 
-_KIN: _Kin | None = None
+# One per thread: threads that plan strokes side by side must not share the MjData.
+_THREAD = threading.local()
 
 
 def _kin() -> _Kin:
-    global _KIN
-    if _KIN is None:
-        _KIN = _Kin()
-    return _KIN
+    kin = getattr(_THREAD, "kin", None)
+    if kin is None:
+        kin = _THREAD.kin = _Kin()
+    return kin
 
 
 def paddle_pose(q: np.ndarray) -> PaddlePose:
