@@ -20,6 +20,8 @@ DEFAULT_BATCH_SIZE = 250
 METHODS = ("reps", "reinforce", "enac", "thompson", "linucb")
 #: The tuning record whose chosen values are the learners' meta-parameter defaults.
 TUNED_PATH = Path(__file__).parent / "policy" / "tuned_learners.json"
+#: Physics steps per kept frame in a recording (5 ms at the 1 ms timestep: 200 frames a second).
+DEFAULT_STATE_STRIDE = 5
 #: Ports of ``rerun --serve-web``: the web viewer (HTTP) and the gRPC proxy that holds the data.
 WEB_VIEWER_PORT = 9090
 GRPC_PORT = 9876

@@ -12,14 +12,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from reps.softmax import sample_categorical
+from tabletennis.defaults import DEFAULT_STATE_STRIDE
 from tabletennis.errors import UsageError
-from tabletennis.io.recording import DEFAULT_STATE_STRIDE, RecordingSummary, write_recording
-from tabletennis.io.rendering import write_episode_video
 from tabletennis.physics.arm import obstacle_boxes
 from tabletennis.physics.balls import BallStates, Stimulus
 from tabletennis.physics.constants import TIMESTEP
@@ -39,6 +38,9 @@ from tabletennis.primitives.strokes import (
     plan_strokes,
 )
 from tabletennis.stimulus.prediction import predict_hitting_plane
+
+if TYPE_CHECKING:  # the recorder (rerun) and the renderer load only when an episode is written
+    from tabletennis.io.recording import RecordingSummary
 
 ProgressFn = Callable[[int, int, dict], None]
 
@@ -218,6 +220,8 @@ def _write_video(
     model: Any,
     size: tuple[int, int],
 ) -> int:
+    from tabletennis.io.rendering import write_episode_video
+
     returned = (result.outcomes.label == Outcome.RETURNED).tolist()
     captions = episode_captions(library, indices, result.outcomes)
     width, height = size
@@ -341,6 +345,8 @@ def record_episodes(
     )
     if video is not None:
         _write_video(video, library, chosen, result, simulator.model, video_size)
+    from tabletennis.io.recording import write_recording
+
     return write_recording(
         path,
         simulator.model,

@@ -50,6 +50,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from tabletennis.defaults import DEFAULT_STATE_STRIDE as DEFAULT_STATE_STRIDE  # re-exported
 from tabletennis.defaults import GRPC_PORT as GRPC_PORT  # re-exported: stated there
 from tabletennis.defaults import WEB_VIEWER_PORT as WEB_VIEWER_PORT
 from tabletennis.errors import UsageError
@@ -77,9 +78,6 @@ ENTITY_ARM = "world/arm"
 
 #: Geom groups drawn (MuJoCo's viewer shows groups 0-2 by default; 3 holds collision shapes).
 VISIBLE_GEOM_GROUPS = (0, 1, 2)
-
-#: Physics steps per kept frame in a recording (5 ms at the 1 ms timestep: 200 frames a second).
-DEFAULT_STATE_STRIDE = 5
 
 #: Full physics state: what ``BatchSimulator.run(..., keep_states=True)`` keeps.
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
