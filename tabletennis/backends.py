@@ -202,7 +202,9 @@ class ProcessBackend:
     workers (training's one batch per iteration), on its own single-threaded simulator, so the
     Python of stroke planning and of the decisive simulation runs on every core, not only the
     rollouts. The results are ``LocalBackend``'s, bit for bit. A worker's start-up (imports and
-    the paddle-contact fit, a few seconds) is paid once per backend.
+    the paddle-contact fit, a few seconds) is paid once per backend. The workers are
+    ``spawn``ed, so a script that uses this backend needs the ``if __name__ == "__main__":``
+    guard around its entry point (as every ``multiprocessing`` program started by spawn does).
 
     Args:
         workers: worker processes (None: one per core).
