@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 import multiprocessing
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -185,14 +185,49 @@ def split_batch(batch: EpisodeBatch, size: int | None) -> list[EpisodeBatch]:
     return parts
 
 
-def gather_parts(
-    owner: Sequence[int], parts: Sequence[EpisodeOutcomes], batches: int
-) -> list[EpisodeOutcomes]:
-    """Reassemble the outcomes of the parts of ``batches`` batches (``owner[i]``: part i's)."""
-    results: list[list[EpisodeOutcomes]] = [[] for _ in range(batches)]
-    for b, part in zip(owner, parts, strict=True):
-        results[b].append(part)
-    return [r[0] if len(r) == 1 else EpisodeOutcomes.concatenate(r) for r in results]
+def batch_parts(
+    batches: Sequence[EpisodeBatch], part_size: Callable[[int], int | None]
+) -> list[tuple[int, EpisodeBatch]]:
+    """Every batch's consecutive parts, in order, each with the index of its batch.
+
+    A batch of n episodes is cut into parts of at most ``part_size(n)`` (None: kept whole).
+    """
+    return [
+        (b, part)
+        for b, batch in enumerate(batches)
+        for part in split_batch(batch, part_size(len(batch.indices)))
+    ]
+
+
+class PartTracker:
+    """Reports each batch when its last part finishes, and reassembles the parts' outcomes.
+
+    Args:
+        owner: the batch of each part (``owner[i]``: part i's), as ``batch_parts`` gives them.
+        batches: how many batches.
+        progress: ``progress(done, batches, {})`` as batches complete (in any order).
+    """
+
+    def __init__(self, owner: Sequence[int], batches: int, progress: Progress | None) -> None:
+        self.owner, self.batches, self.progress = list(owner), batches, progress
+        self.remaining = np.bincount(self.owner, minlength=batches) if owner else np.zeros(0, int)
+        self.done = 0
+
+    def finished(self, part: int) -> None:
+        """Part ``part`` has finished."""
+        b = self.owner[part]
+        self.remaining[b] -= 1
+        if self.remaining[b] == 0:
+            self.done += 1
+            if self.progress is not None:
+                self.progress(self.done, self.batches, {})
+
+    def gather(self, parts: Sequence[EpisodeOutcomes]) -> list[EpisodeOutcomes]:
+        """One ``EpisodeOutcomes`` per batch, in order, from the parts' (in part order)."""
+        results: list[list[EpisodeOutcomes]] = [[] for _ in range(self.batches)]
+        for b, part in zip(self.owner, parts, strict=True):
+            results[b].append(part)
+        return [r[0] if len(r) == 1 else EpisodeOutcomes.concatenate(r) for r in results]
 
 
 class ProcessBackend:
@@ -247,35 +282,24 @@ class ProcessBackend:
         ``progress(done, len(batches), {})`` is called as batches complete (in any order).
         """
         pool = self.pool()
-        owner: list[int] = []
-        futures: list[Future] = []
-        for b, batch in enumerate(batches):
-            size = None
-            if len(batches) < self.workers:
-                size = max(1, math.ceil(len(batch.indices) / self.workers))
-            for part in split_batch(batch, size):
-                args = (library, part, generalize, self.threads_per_worker, full_horizon)
-                futures.append(pool.submit(play_batch, *args))
-                owner.append(b)
-        remaining = np.bincount(owner, minlength=len(batches)) if owner else np.zeros(0, int)
+        split = len(batches) < self.workers  # one batch per iteration: share it out
+        parts = batch_parts(batches, lambda n: math.ceil(n / self.workers) if split else None)
+        args = (generalize, self.threads_per_worker, full_horizon)
+        futures = [pool.submit(play_batch, library, part, *args) for _, part in parts]
+        tracker = PartTracker([b for b, _ in parts], len(batches), progress)
         index = {future: i for i, future in enumerate(futures)}
-        pending, done = set(futures), 0
+        pending = set(futures)
         try:
             while pending:
                 finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for future in finished:
                     future.result()  # raise a worker's error here
-                    b = owner[index[future]]
-                    remaining[b] -= 1
-                    if remaining[b] == 0:
-                        done += 1
-                        if progress is not None:
-                            progress(done, len(batches), {})
+                    tracker.finished(index[future])
         except BaseException:
             for future in pending:
                 future.cancel()
             raise
-        return gather_parts(owner, [f.result() for f in futures], len(batches))
+        return tracker.gather([f.result() for f in futures])
 
     def close(self) -> None:
         """Stop the worker processes (a later batch starts new ones)."""

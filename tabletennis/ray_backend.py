@@ -24,9 +24,13 @@ import socket
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
-
-from tabletennis.backends import EpisodeBatch, Progress, gather_parts, play_batch, split_batch
+from tabletennis.backends import (
+    EpisodeBatch,
+    PartTracker,
+    Progress,
+    batch_parts,
+    play_batch,
+)
 from tabletennis.errors import UsageError
 from tabletennis.physics.outcomes import EpisodeOutcomes
 from tabletennis.primitives.library import PrimitiveLibrary
@@ -187,30 +191,21 @@ class RayBackend:
         """
         ray = self.connect()
         lib = self._library_ref(library)
-        owner: list[int] = []
-        refs = []
-        for b, batch in enumerate(batches):
-            for part in split_batch(batch, self.task_episodes):
-                refs.append(
-                    self._remote.remote(lib, part, generalize, self.threads_per_task, full_horizon)
-                )
-                owner.append(b)
-        remaining = np.bincount(owner, minlength=len(batches)) if owner else np.zeros(0, int)
+        parts = batch_parts(batches, lambda n: self.task_episodes)
+        refs = [
+            self._remote.remote(lib, part, generalize, self.threads_per_task, full_horizon)
+            for _, part in parts
+        ]
+        tracker = PartTracker([b for b, _ in parts], len(batches), progress)
         index = {ref: i for i, ref in enumerate(refs)}
-        parts: list[Any] = [None] * len(refs)
+        outcomes: list[Any] = [None] * len(refs)
         pending = list(refs)
-        done = 0
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
             for ref in ready:
-                i = index[ref]
-                parts[i] = ray.get(ref)
-                remaining[owner[i]] -= 1
-                if remaining[owner[i]] == 0:
-                    done += 1
-                    if progress is not None:
-                        progress(done, len(batches), {})
-        return gather_parts(owner, parts, len(batches))
+                outcomes[index[ref]] = ray.get(ref)
+                tracker.finished(index[ref])
+        return tracker.gather(outcomes)
 
     def close(self) -> None:
         """Drop the shipped libraries and shut down the Ray instance if this backend started it."""

@@ -15,7 +15,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from tabletennis.backends import EpisodeBatch, LocalBackend, play_split  # noqa: E402
+from tabletennis.backends import EpisodeBatch, LocalBackend, play_split, split_batch  # noqa: E402
 from tabletennis.errors import UsageError  # noqa: E402
 from tabletennis.physics.outcomes import EpisodeOutcomes  # noqa: E402
 from tabletennis.ray_backend import (  # noqa: E402
@@ -24,7 +24,6 @@ from tabletennis.ray_backend import (  # noqa: E402
     check_reachable,
     import_ray,
     parse_address,
-    split_batch,
 )
 
 try:

@@ -42,17 +42,11 @@ class FlightModel:
     spin_decay: float = 0.0
     linear_spin_decay: float = 0.0
 
-    def acceleration(self, v: np.ndarray, w: np.ndarray | None) -> np.ndarray:
-        """Linear acceleration (N, 3) at velocities ``v`` and spins ``w`` (None: no spin)."""
-        spin = None if w is None else np.asarray(w, dtype=float).T
-        return self.acceleration_columns(np.asarray(v, dtype=float).T, spin).T
-
-    def spin_rate(self, w: np.ndarray) -> np.ndarray:
-        """Spin change (N, 3) per second at spins ``w``."""
-        return self.spin_rate_columns(np.asarray(w, dtype=float).T).T
-
     def acceleration_columns(self, v: np.ndarray, w: np.ndarray | None) -> np.ndarray:
-        """``acceleration`` on (3, N) columns (x, y, z rows), the layout ``fly`` integrates."""
+        """Linear acceleration at velocities ``v`` and spins ``w`` (None: no spin).
+
+        On (3, N) columns (x, y, z rows), the layout ``fly`` integrates.
+        """
         speed = np.sqrt(_sum_of_rows(v * v))
         a = GRAVITY[:, None] - (self.drag * speed + self.linear_drag) * v
         if w is not None and self.lift != 0.0:
@@ -60,7 +54,7 @@ class FlightModel:
         return a
 
     def spin_rate_columns(self, w: np.ndarray) -> np.ndarray:
-        """``spin_rate`` on (3, N) columns."""
+        """Spin change per second at spins ``w``, on (3, N) columns."""
         rate = self.spin_decay * np.sqrt(_sum_of_rows(w * w))
         return -(rate + self.linear_spin_decay) * w
 
