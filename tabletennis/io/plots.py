@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -76,7 +77,9 @@ def _draw_curves(
 ) -> None:
     """Mean ± one standard deviation over seeds per label on ``ax``, with reference lines."""
     scale = episodes_per_iteration or 1
-    for label, arr in curves.items():
+    # the final evaluations side by side after the last batch, so their bars do not overlap
+    dodge = np.linspace(-0.4, 0.4, len(curves)) * scale if len(curves) > 1 else np.zeros(1)
+    for k, (label, arr) in enumerate(curves.items()):
         arr = np.atleast_2d(np.asarray(arr, dtype=float))
         mean, std = arr.mean(axis=0), arr.std(axis=0)
         x = np.arange(arr.shape[1]) * scale
@@ -84,7 +87,7 @@ def _draw_curves(
         ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.2)
         if finals and label in finals:  # the final gating's evaluation, after the last batch
             m, lo, hi = finals[label]
-            ax.errorbar([arr.shape[1] * scale], [m], yerr=[[m - lo], [hi - m]], fmt="o",
+            ax.errorbar([arr.shape[1] * scale + dodge[k]], [m], yerr=[[m - lo], [hi - m]], fmt="o",
                         color=line.get_color(), capsize=3, ms=4)  # fmt: skip
     for name, value in PAPER_RATES.items():
         ax.axhline(value, color="grey", ls=":", lw=1)
@@ -151,8 +154,8 @@ def curve_panels(
                      episodes_per_iteration=episodes_per_iteration,
                      finals=(finals or {}).get(name))  # fmt: skip
         ax.set_title(name)
-    if title:
-        fig.suptitle(title)
+    if title:  # wrapped to the figure's width
+        fig.suptitle(textwrap.fill(title, width=75 * len(panels)), fontsize=10)
     fig.tight_layout()
     save_figure(fig, path, dpi=120)
     plt.close(fig)
