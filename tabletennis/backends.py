@@ -345,11 +345,9 @@ def play_split(
         raise ValueError(f"batch_size must be positive, got {batch_size}")
     indices = np.asarray(indices)
     n = len(indices)
-    batches = []
-    for lo in range(0, n, batch_size):
-        sl = slice(lo, min(lo + batch_size, n))
-        part = None if stimulus is None else stimulus.subset(sl)
-        batches.append(EpisodeBatch(balls.subset(sl), indices[sl], part, physics))
+    if n == 0:
+        return EpisodeOutcomes.empty()
+    batches = split_batch(EpisodeBatch(balls, indices, stimulus, physics), batch_size)
 
     def report(done: int, total: int, info: dict) -> None:
         if progress is not None:
@@ -358,4 +356,4 @@ def play_split(
     results = backend.play_batches(
         library, batches, generalize=generalize, full_horizon=full_horizon, progress=report
     )
-    return EpisodeOutcomes.concatenate(results) if results else EpisodeOutcomes.empty()
+    return EpisodeOutcomes.concatenate(results)
