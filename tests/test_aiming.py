@@ -1,7 +1,7 @@
 import numpy as np
 
-from tabletennis.physics.flight import FlightModel
-from tabletennis.physics.profiles import LEGACY_AIMING
+from tabletennis.physics.flight import SHOOTING_TOLERANCE, FlightModel
+from tabletennis.physics.profiles import LEGACY_AIMING, PROFILES
 from tabletennis.primitives.aiming import (
     LANDING_Z,
     aim_return,
@@ -38,6 +38,42 @@ def test_outgoing_velocity_lands_on_target_with_drag():
     v0 = (tgt - p) / 0.55 - 0.5 * np.array([0, 0, -9.81]) * 0.55
     short, _ = fly(p, v0, 0.55, AIM_FLIGHT)
     assert np.all(short[:, -1, 0] > tgt[:, 0] + 0.1)
+
+
+def _spinning_balls(n: int, seed: int):
+    rng = np.random.default_rng(seed)
+    p = np.c_[np.full(n, 1.55), rng.uniform(-0.7, 0.7, n), rng.uniform(0.8, 1.4, n)]
+    spin = rng.normal(0.0, 80.0, (n, 3))
+    return p, default_target(p), rng.uniform(0.35, 0.9, n), spin
+
+
+def test_shooting_converges_to_the_tolerance_in_a_few_flights():
+    # Broyden's method from the drag-linearised sensitivity: 1 µm within 6 flights (the plain
+    # correction by miss / flight time needs about 12 for 1 µm); the answer is checked by a flight
+    p, tgt, tf, spin = _spinning_balls(200, 3)
+    model = PROFILES["sysid"].flight  # drag, Magnus lift and spin decay
+    for w in (None, spin):
+        v = outgoing_velocity(p, tgt, tf, model, iterations=6, spin=w)
+        ps, _ = fly(p, v, tf, model, spin=w)
+        assert np.linalg.norm(ps[:, -1] - tgt, axis=1).max() < SHOOTING_TOLERANCE
+
+
+def test_shooting_a_ball_does_not_depend_on_its_batch():
+    p, tgt, tf, spin = _spinning_balls(40, 4)
+    model = PROFILES["sysid"].flight  # drag, Magnus lift and spin decay
+    batch = outgoing_velocity(p, tgt, tf, model, spin=spin)
+    for i in (0, 17, 39):
+        alone = outgoing_velocity(p[i : i + 1], tgt[i], tf[i], model, spin=spin[i : i + 1])
+        np.testing.assert_array_equal(alone[0], batch[i])
+
+
+def test_a_warm_start_at_the_answer_is_kept():
+    p, tgt, tf, spin = _spinning_balls(30, 5)
+    model = PROFILES["sysid"].flight  # drag, Magnus lift and spin decay
+    v = outgoing_velocity(p, tgt, tf, model, spin=spin, tolerance=1e-9)
+    np.testing.assert_array_equal(
+        outgoing_velocity(p, tgt, tf, model, iterations=1, spin=spin, initial=v), v
+    )
 
 
 def test_mirror_law_reflects_ball_into_v_out():

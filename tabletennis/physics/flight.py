@@ -148,24 +148,114 @@ def _spin_columns(spin: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     return np.broadcast_to(np.asarray(spin, dtype=float), shape).T
 
 
+#: The shooting stops for a ball once its flight lands this close to its target (m).
+SHOOTING_TOLERANCE = 1e-6
+
+
 def outgoing_velocity(
     position: np.ndarray,
     target: np.ndarray,
     flight_time: np.ndarray,
     model: FlightModel,
-    iterations: int = 8,
+    iterations: int = 12,
     spin: np.ndarray | None = None,
+    *,
+    initial: np.ndarray | None = None,
+    tolerance: float = SHOOTING_TOLERANCE,
 ) -> np.ndarray:
     """Velocity (N, 3) that carries a ball from ``position`` to ``target`` in ``flight_time``.
 
-    Shooting: start from the drag-free solution, then correct by the landing miss divided by the
-    flight time until the flight under ``model`` (with the ball's ``spin``) ends at the target.
+    Shooting by Broyden's method, ball by ball. Start from ``initial`` (default: the drag-free
+    solution) with the drag-free sensitivity of the landing point to the velocity
+    (``flight_time`` times the identity). Each iteration flies the balls under ``model`` (with
+    their ``spin``), steps each velocity by the sensitivity's estimate against its landing miss,
+    and corrects that estimate by the step's effect on the landing (Broyden's rank-one update).
+    A ball stops once it lands within ``tolerance`` of its target; ``iterations`` bounds the
+    flights. Only the balls still shooting fly, and each ball's answer depends on that ball
+    alone, not on the batch it is shot in.
+
+    Args:
+        position: Start positions (N, 3).
+        target: Landing points (N, 3) or (3,).
+        flight_time: Flight times (N,) or scalar (s).
+        model: The flight model's coefficients.
+        iterations: The most flights per ball.
+        spin: Start spins (N, 3) (rad/s), or None for a ball without spin.
+        initial: A first guess (N, 3), e.g. the answer for a nearby spin; default drag-free.
+        tolerance: Landing miss (m) at which a ball's shooting stops.
+
+    Returns:
+        The velocities (N, 3).
     """
     p = np.array(position, dtype=float, ndmin=2)
     tgt = np.broadcast_to(np.asarray(target, dtype=float), p.shape)
-    tf = np.broadcast_to(np.asarray(flight_time, dtype=float), p.shape[:1])[:, None]
-    v = (tgt - p) / tf - 0.5 * GRAVITY * tf
-    for _ in range(iterations):
-        ps, _ = fly(p, v, tf[:, 0], model, spin=spin)
-        v = v + (tgt - ps[:, -1]) / tf
+    tf = np.broadcast_to(np.asarray(flight_time, dtype=float), p.shape[:1])
+    w = None if spin is None else np.broadcast_to(np.asarray(spin, dtype=float), p.shape)
+    if initial is None:
+        v = (tgt - p) / tf[:, None] - 0.5 * GRAVITY * tf[:, None]
+    else:
+        v = np.array(np.broadcast_to(initial, p.shape), dtype=float)
+    sensitivity = _sensitivity(v, w, tf, model)
+    step = np.zeros_like(p)
+    miss = np.zeros_like(p)
+    shooting = np.arange(len(p))
+    for k in range(iterations):
+        if not shooting.size:
+            break
+        ps, _ = fly(
+            p[shooting], v[shooting], tf[shooting], model, spin=None if w is None else w[shooting]
+        )
+        new_miss = ps[:, -1] - tgt[shooting]
+        if k:  # Broyden: the sensitivity now maps the last step onto the change of the miss
+            s = step[shooting]
+            change = new_miss - miss[shooting] - np.einsum("nij,nj->ni", sensitivity[shooting], s)
+            sensitivity[shooting] += (
+                change[:, :, None] * s[:, None, :] / np.sum(s * s, axis=1)[:, None, None]
+            )
+        miss[shooting] = new_miss
+        shooting = shooting[np.sqrt(np.sum(new_miss * new_miss, axis=1)) > tolerance]
+        step[shooting] = -np.linalg.solve(sensitivity[shooting], miss[shooting][..., None])[..., 0]
+        v[shooting] += step[shooting]
     return v
+
+
+def _sensitivity(
+    velocity: np.ndarray, spin: np.ndarray | None, flight_time: np.ndarray, model: FlightModel
+) -> np.ndarray:
+    """Estimated sensitivity (N, 3, 3) of the landing point to the start velocity.
+
+    The flight linearised at the start, ``d(dv)/dt = A dv`` with ``A = -(k|v| + c) I - k|v| uu^T
+    + lift [omega]x`` (u = v/|v|, ``[omega]x dv = omega x dv``), moves the landing by
+    ``integral_0^T exp(A t) dt = sum_k A^k T^(k+1) / (k+1)!`` per unit of start velocity, summed
+    to ``_SERIES_TERMS`` terms (|A| T is about 1). The ball's slowing and its spin's decay are
+    left to Broyden's updates.
+    """
+    n = velocity.shape[0]
+    speed = np.sqrt(np.sum(velocity * velocity, axis=1))
+    u = velocity / np.where(speed > 0, speed, 1.0)[:, None]
+    k_speed = model.drag * speed
+    a = -(k_speed + model.linear_drag)[:, None, None] * np.eye(3) - k_speed[:, None, None] * (
+        u[:, :, None] * u[:, None, :]
+    )
+    if spin is not None and model.lift != 0.0:
+        wx, wy, wz = (model.lift * spin[:, i] for i in range(3))
+        zero = np.zeros(n)
+        a = a + np.stack(
+            [
+                np.stack([zero, -wz, wy], 1),
+                np.stack([wz, zero, -wx], 1),
+                np.stack([-wy, wx, zero], 1),
+            ],
+            axis=1,
+        )
+    t = flight_time[:, None, None]
+    term = t * np.broadcast_to(np.eye(3), (n, 3, 3))
+    total = term
+    for k in range(1, _SERIES_TERMS):
+        term = term @ a * (t / (k + 1))
+        total = total + term
+    return total
+
+
+#: Terms of the series for the linearised flight's sensitivity.
+_SERIES_TERMS = 10

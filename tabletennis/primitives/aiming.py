@@ -106,9 +106,9 @@ def aim_return(
         v_out, normal, speed, spin = _contact_aim(p, v_in, w_in, tgt, tf, model, iterations)
         return _aim(p, v_out, normal, speed, tf, model, spin)
     flight, grip, kept = model.flight, model.grip, model.kept
-    spin = None
+    spin, v_out = None, None
     for _ in range(iterations if grip else 1):
-        v_out = outgoing_velocity(p, tgt, tf, flight, spin=spin)
+        v_out = outgoing_velocity(p, tgt, tf, flight, spin=spin, initial=v_out)
         dv = v_out - kept * v_in
         normal = dv / np.linalg.norm(dv, axis=1, keepdims=True)
         if grip:
@@ -148,7 +148,7 @@ def _contact_aim(p, v_in, w_in, target, tf, model, iterations):
             e = contact.restitution[0] + contact.restitution[1] * np.abs(speed - v_n)
             speed = (out_n + e * v_n) / (1.0 + e)
         _, spin = contact.outgoing(normal, speed[:, None] * normal, v_in, w_in)
-        v_out = outgoing_velocity(p, target, tf, model.flight, spin=spin)
+        v_out = outgoing_velocity(p, target, tf, model.flight, spin=spin, initial=v_out)
     return v_out, normal, speed, spin
 
 
