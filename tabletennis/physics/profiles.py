@@ -27,10 +27,10 @@ Profiles:
 the added-mass term, spin decay; ``tabletennis.physics.flight``), and ``PhysicsProfile.aiming``
 what the aiming of a return assumes: for ``sysid`` that flight model and the spin the paddle
 gives the ball; for ``ittf`` the drag-only, frictionless mirror law that the packaged library and
-every published result were made with (``LEGACY_AIMING``), so that today's results stay bit for
-bit. Measured with the free paddle (``scripts/compare_physics.py``), the full model changes the
-``ittf`` landing error by under 2 cm (median), while under ``sysid`` it halves it (28 -> 13 cm on
-nospin serves), so that the landing error no longer depends on the profile.
+every published result were made with (``LEGACY_AIMING``). Measured with the free paddle
+(``scripts/compare_physics.py``), the full model changes the ``ittf`` landing error by under
+2 cm (median), while under ``sysid`` it halves it (28 -> 13 cm on nospin serves), so that the
+landing error no longer depends on the profile.
 """
 
 from __future__ import annotations
