@@ -56,12 +56,7 @@ class EpisodeBatch:
 
 
 class Backend(Protocol):
-    """What evaluation and training need from a backend.
-
-    Optional attributes that ``play_policy`` reads: ``batches_per_round`` (batches to hand over
-    at once) and ``plays_elsewhere`` (True where the batches run in other processes, so that
-    this process can draw the next round while they play).
-    """
+    """What evaluation and training need from a backend."""
 
     def play_batches(
         self,
@@ -259,9 +254,6 @@ class ProcessBackend:
             )
         self.threads_per_worker = int(threads_per_worker)
         self._pool: ProcessPoolExecutor | None = None
-
-    #: The workers are other processes: ``play_policy`` draws the next round while they play.
-    plays_elsewhere = True
 
     @property
     def batches_per_round(self) -> int:

@@ -12,8 +12,6 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
-from contextlib import nullcontext
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -79,13 +77,6 @@ def _outcome_counts(outcomes: EpisodeOutcomes) -> dict[str, int]:
     return {getattr(k, "name", str(k)): int(v) for k, v in counts.items()}
 
 
-def _finished(value: Any) -> Future:
-    """A ``Future`` that already holds ``value``."""
-    done: Future = Future()
-    done.set_result(value)
-    return done
-
-
 def play_policy(
     policy: GatingPolicy,
     library: PrimitiveLibrary,
@@ -126,11 +117,11 @@ def play_policy(
     sizes = [min(batch_size, episodes - b0) for b0 in range(0, episodes, batch_size)]
     phis, actions, logps, rewards, labels = [], [], [], [], []
     counts: dict[str, int] = {}
+    done = 0
     seconds = 0.0
     # a cluster backend asks for more batches at a time to keep every worker busy
     per_round = max(1, int(getattr(backend, "batches_per_round", BATCHES_PER_ROUND)))
-
-    def draw(r0: int) -> list[EpisodeBatch]:
+    for r0 in range(0, len(sizes), per_round):
         jobs = []
         for b in range(r0, min(r0 + per_round, len(sizes))):
             rng = np.random.default_rng([*seed_key, b])
@@ -142,39 +133,20 @@ def play_policy(
             actions.append(a)
             logps.append(logp[np.arange(len(a)), a])
             jobs.append(EpisodeBatch(balls, a, stimulus, source.physics))
-        return jobs
-
-    def play(jobs: list[EpisodeBatch]) -> tuple[list[EpisodeOutcomes], float]:
         t0 = time.perf_counter()
         results = backend.play_batches(
             library, jobs, generalize=generalize, full_horizon=full_horizon
         )
-        return results, time.perf_counter() - t0
-
-    def collect(played: Future) -> None:
-        nonlocal seconds
-        results, spent = played.result()
-        seconds += spent
+        seconds += time.perf_counter() - t0
         for res in results:
             rewards.append(np.asarray(res.reward, dtype=float))
             labels.append(np.asarray(res.label))
             for k, v in _outcome_counts(res).items():
                 counts[k] = counts.get(k, 0) + v
+            done += len(rewards[-1])
         if progress is not None:
-            done = sum(len(r) for r in rewards)
-            progress(done, episodes, {"success_rate": float(np.concatenate(rewards).mean())})
-
-    # A backend whose workers are other processes plays round r while this process draws round
-    # r + 1 (its launches and predictions); the draws and their order are the same either way.
-    overlap = bool(getattr(backend, "plays_elsewhere", False))
-    with ThreadPoolExecutor(1) if overlap else nullcontext() as player:
-        pending: Future | None = None
-        for r0 in range(0, len(sizes), per_round):
-            jobs = draw(r0)
-            if pending is not None:
-                collect(pending)
-            pending = player.submit(play, jobs) if overlap else _finished(play(jobs))
-        collect(pending)
+            rate = float(np.concatenate(rewards).mean())
+            progress(done, episodes, {"success_rate": rate})
     return PlayedEpisodes(
         phi=np.concatenate(phis),
         actions=np.concatenate(actions),

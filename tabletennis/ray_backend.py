@@ -129,9 +129,6 @@ class RayBackend:
         self._started = False
         self._libraries: dict[str, Any] = {}
 
-    #: The tasks run in Ray's worker processes: ``play_policy`` draws the next round meanwhile.
-    plays_elsewhere = True
-
     def connect(self) -> Any:
         """Import ray and join (or start) the cluster once; returns the ``ray`` module."""
         if self._ray is not None:

@@ -7,7 +7,6 @@ deterministic function of the batch.
 """
 
 import os
-import threading
 
 # Multi-threaded BLAS inside scipy's L-BFGS-B only contends on a busy machine (5x slower here);
 # effective when numpy is not yet imported (a tests/conftest.py would make it suite-wide).
@@ -148,49 +147,3 @@ class FakeBackend:
             p = success_probability(library, b.balls.position)[np.arange(len(b.indices)), b.indices]
             out.append(FakeOutcomes(np.where(b.balls.luck < p, 0, 1)))
         return out
-
-
-class ElsewhereBackend(FakeBackend):
-    """A fake backend that plays in another thread, one batch per round of ``rounds``.
-
-    Each round but the last waits (up to 10 s) for the next round's draw and records whether
-    it came: it can only come while this round plays if the caller overlaps the two.
-    """
-
-    plays_elsewhere = True
-    batches_per_round = 1
-
-    def __init__(self, source, rounds):
-        super().__init__()
-        self.source, self.rounds, self.overlapped, self.on_main = source, rounds, [], []
-
-    def play_batches(self, library, batches, **kw):
-        r = self.calls
-        self.on_main.append(threading.current_thread() is threading.main_thread())
-        if r + 1 < self.rounds:
-            self.overlapped.append(self.source.drawn[r + 1].wait(timeout=10))
-        return super().play_batches(library, batches, **kw)
-
-
-class SignallingSource(FakeSource):
-    """The fake source, setting ``drawn[b]`` when batch b is drawn."""
-
-    def __init__(self, batches):
-        self.drawn = [threading.Event() for _ in range(batches)]
-
-    def draw(self, start, n, rng):
-        self.drawn[start // n].set()
-        return super().draw(start, n, rng)
-
-
-def test_a_backend_that_plays_elsewhere_plays_while_the_next_round_is_drawn():
-    lib = FakeLibrary()
-    pol = initial_policy("distance", lib, temperature=0.05)
-    kw = dict(episodes=50, library=lib, seed=4, batch_size=10)
-    source = SignallingSource(5)
-    backend = ElsewhereBackend(source, rounds=5)
-    ours = evaluate(pol, backend=backend, source=source, **kw)
-    assert backend.overlapped == [True] * 4 and not any(backend.on_main)
-    drop = {"seconds": 0, "episodes_per_second": 0}
-    plain = evaluate(pol, backend=FakeBackend(), source=FakeSource(), **kw)
-    assert ours.to_dict() | drop == plain.to_dict() | drop

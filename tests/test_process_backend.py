@@ -55,14 +55,13 @@ def test_workers_play_the_local_outcomes_whole_batches_or_split(library, workers
     whole = EpisodeBatch(incoming.balls, indices, incoming.stimulus)
     (split,) = workers.play_batches(library, [whole])
     _assert_same(split, LocalBackend(threads=1).play_batches(library, [whole])[0])
-    # a whole evaluation of two rounds (4 batches per round with 2 workers, the second drawn
-    # while the first plays): the same report (only the timings differ)
+    # a whole evaluation: the same report (only the timings differ)
     policy = initial_policy("uniform", library)  # varied outcomes
-    kw = dict(episodes=15, library=library, seed=3, batch_size=3)
+    kw = dict(episodes=12, library=library, seed=3, batch_size=5)
     drop = {"seconds": 0, "episodes_per_second": 0}
     ours = evaluate(policy, backend=workers, **kw).to_dict() | drop
     assert ours == evaluate(policy, backend=LocalBackend(threads=1), **kw).to_dict() | drop
-    assert 0 < ours["successes"] < 15  # not vacuous: a uniform choice returns some, not all
+    assert 0 < ours["successes"] < 12  # not vacuous: a uniform choice returns some, not all
 
 
 def test_a_worker_error_reaches_the_caller(library, workers):
