@@ -166,10 +166,10 @@ def outgoing_velocity(
     """Velocity (N, 3) that carries a ball from ``position`` to ``target`` in ``flight_time``.
 
     Shooting by Broyden's method, ball by ball. Start from ``initial`` (default: the drag-free
-    solution) with the drag-free sensitivity of the landing point to the velocity
-    (``flight_time`` times the identity). Each iteration flies the balls under ``model`` (with
-    their ``spin``), steps each velocity by the sensitivity's estimate against its landing miss,
-    and corrects that estimate by the step's effect on the landing (Broyden's rank-one update).
+    solution) with the sensitivity of the landing point to the velocity of the flight linearised
+    there (``_sensitivity``). Each iteration flies the balls under ``model`` (with their
+    ``spin``), steps each velocity by the sensitivity's estimate against its landing miss, and
+    corrects that estimate by the step's effect on the landing (Broyden's rank-one update).
     A ball stops once it lands within ``tolerance`` of its target; ``iterations`` bounds the
     flights. Only the balls still shooting fly, and each ball's answer depends on that ball
     alone, not on the batch it is shot in.
