@@ -219,6 +219,10 @@ def outgoing_velocity(
     return v
 
 
+#: Terms of the series for the linearised flight's sensitivity.
+_SERIES_TERMS = 10
+
+
 def _sensitivity(
     velocity: np.ndarray, spin: np.ndarray | None, flight_time: np.ndarray, model: FlightModel
 ) -> np.ndarray:
@@ -256,6 +260,3 @@ def _sensitivity(
         total = total + term
     return total
 
-
-#: Terms of the series for the linearised flight's sensitivity.
-_SERIES_TERMS = 10
