@@ -259,4 +259,3 @@ def _sensitivity(
         term = term @ a * (t / (k + 1))
         total = total + term
     return total
-
