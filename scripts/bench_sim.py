@@ -25,8 +25,9 @@ threads is built, so the one-core run really has one):
   resident memory of the process.
 
 Repeats interleave the measurements so that load from other processes hits them alike; rates
-are the best of ``--repeats`` (also the median). Wall-clock ratios on a machine that others load
-are noisy: the CPU-time ratios are steadier.
+are the best of ``--repeats`` (also the median), and the ``_paired`` ratios are the median of
+each repeat's own ratio (its two measurements ran minutes apart at most, not a whole run).
+Wall-clock ratios on a machine that others load are noisy: the CPU-time ratios are steadier.
 
     python scripts/bench_sim.py [--episodes 250] [--batch-size 250] [--repeats 3]
         [--chunk-size 256] [--json]
@@ -207,6 +208,11 @@ def summary(values: list[float]) -> dict:
     return {"best": max(values), "median": statistics.median(values)}
 
 
+def paired(rates: list[float], references: list[float]) -> float:
+    """The median over repeats of each repeat's rate over its reference rate."""
+    return statistics.median(a / b for a, b in zip(rates, references, strict=True))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=250)
@@ -334,6 +340,10 @@ def main() -> None:
             "pipeline_speedup_over_full_horizon_cpu": cpu_ratio("pipe_cpu", "full_pipe_cpu"),
             "pipeline_speedup_over_full_horizon_median": statistics.median(r["pipe"])
             / statistics.median(r["full_pipe"]),
+            # each repeat's two modes ran back to back: the median of their ratios is the
+            # least sensitive to the machine's speed drifting between repeats
+            "pipeline_speedup_over_full_horizon_paired": paired(r["pipe"], r["full_pipe"]),
+            "pipeline_over_limit_paired": paired(r["pipe"], r["zero"]),
             "full_horizon_pipeline_over_limit": full_steps / limit,
             "limit_episodes_per_second": limit / EPISODE_STEPS,
             "pipeline_over_limit": pipe_steps / limit,
@@ -402,7 +412,8 @@ def main() -> None:
             f"pipeline {r['full_horizon_pipeline_episodes_per_second']:.1f} episodes/s "
             f"(pipeline/limit {r['full_horizon_pipeline_over_limit']:.3f}); decisive/full "
             f"x{r['pipeline_speedup_over_full_horizon']:.2f} "
-            f"(CPU x{cpu(r['pipeline_speedup_over_full_horizon_cpu'])}), {r['backend']}"
+            f"(paired x{r['pipeline_speedup_over_full_horizon_paired']:.2f}, "
+            f"CPU x{cpu(r['pipeline_speedup_over_full_horizon_cpu'])}), {r['backend']}"
         )
     if "speedup_limit" in results:
         print(

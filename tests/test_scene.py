@@ -134,6 +134,32 @@ def test_mass_on_the_fixed_bodies_would_change_nothing_but_the_cost():
     assert np.ptp(out[0][0][:, :, 1 + light.jnt_qposadr[0]]) > 0.1  # the arm did move
 
 
+@pytest.mark.parametrize("name", ["scene", "ball_scene"])
+def test_a_model_without_its_visual_geoms_simulates_bit_for_bit_the_same(name):
+    """``visuals=False`` drops only geoms that collide with nothing on fixed bodies."""
+    from mujoco import rollout
+
+    from tabletennis.physics.balls import initial_ball_states
+    from tabletennis.stimulus.launcher import launch_balls
+
+    shown, bare = scene.load_model(name), scene.load_model(name, visuals=False)
+    assert bare.ngeom < shown.ngeom and (bare.nq, bare.nv, bare.nsensordata) == (
+        shown.nq,
+        shown.nv,
+        shown.nsensordata,
+    )
+    init = initial_ball_states(shown, launch_balls("default", 4, 0))  # they bounce, cross
+    ctrl = None
+    if shown.nu:
+        wave = 0.3 * np.sin(np.linspace(0.0, 8.0, 900))[None, :, None]
+        ctrl = scene.home_ctrl(shown)[None, None, :] + wave
+    out = [rollout.rollout(m, mujoco.MjData(m), init, ctrl, nstep=900) for m in (shown, bare)]
+    np.testing.assert_array_equal(out[0][0], out[1][0])
+    np.testing.assert_array_equal(out[0][1], out[1][1])
+    own = shown.sensor("ball_own").adr[0]
+    assert (out[0][1][:, :, own] > 0).any(axis=1).all()  # every ball touched the table
+
+
 def test_scene_path_and_errors():
     assert scene.scene_path("scene").name == "scene.xml"
     assert scene.scene_path("scene").is_file()

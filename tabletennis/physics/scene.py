@@ -58,7 +58,9 @@ def scene_path(name: str = "scene") -> Path:
     return assets_dir() / f"{name}.xml"
 
 
-def load_model(name: str = "scene", profile: str | PhysicsProfile | None = None) -> mujoco.MjModel:
+def load_model(
+    name: str = "scene", profile: str | PhysicsProfile | None = None, *, visuals: bool = True
+) -> mujoco.MjModel:
     """Compile a scene into a fresh ``mujoco.MjModel`` (each call returns a new model).
 
     Args:
@@ -66,6 +68,9 @@ def load_model(name: str = "scene", profile: str | PhysicsProfile | None = None)
         profile: the physics profile (a name in ``profiles.PROFILES`` or a profile; default
             ``profiles.DEFAULT_PROFILE``): its ball fluid coefficients and ball-table contact
             replace those of the MJCF files before compiling.
+        visuals: keep the fixed bodies' visual-only geoms (table lines and legs, net posts).
+            Without them a model simulates exactly the same (they collide with nothing and
+            their bodies never move) and each step is cheaper: for rollouts nobody renders.
 
     Returns:
         The compiled model.
@@ -76,7 +81,30 @@ def load_model(name: str = "scene", profile: str | PhysicsProfile | None = None)
     chosen = get_profile(profile)
     spec = mujoco.MjSpec.from_file(str(scene_path(name)))
     chosen.apply(spec)
+    if not visuals:
+        for geom in _fixed_visual_geoms(spec):
+            spec.delete(geom)
     return spec.compile()
+
+
+def _fixed_visual_geoms(spec: mujoco.MjSpec) -> list:
+    """Unnamed geoms that collide with nothing, on bodies welded to the world (no joint above).
+
+    (A named geom may be in an explicit contact pair or a sensor, which contype ignores.)
+    """
+
+    def fixed(body) -> bool:
+        while body.name != "world":
+            if body.first_joint() is not None:
+                return False
+            body = body.parent
+        return True
+
+    return [
+        geom
+        for geom in spec.geoms
+        if not geom.name and geom.contype == 0 and geom.conaffinity == 0 and fixed(geom.parent)
+    ]
 
 
 def model_profile_values(model: mujoco.MjModel) -> dict[str, tuple[float, ...]]:
