@@ -87,6 +87,15 @@ def load_model(
     return spec.compile()
 
 
+def load_ball_rollout_model(profile: str | PhysicsProfile | None = None) -> mujoco.MjModel:
+    """The ball-only scene as the prediction and the decisive simulation roll it out.
+
+    Without its visual-only geoms (``load_model(..., visuals=False)``): the same flight, bit for
+    bit, and about a tenth less time per step.
+    """
+    return load_model("ball_scene", profile, visuals=False)
+
+
 def _fixed_visual_geoms(spec: mujoco.MjSpec) -> list:
     """Unnamed geoms that collide with nothing, on bodies welded to the world (no joint above).
 

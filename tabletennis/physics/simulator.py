@@ -316,7 +316,7 @@ class BatchSimulator:
                     f"the model's physics ({self.physics!r}) is no known profile, so there is no "
                     "ball-only scene to continue its episodes in: use full_horizon=True"
                 )
-            model = scene.load_model("ball_scene", self.physics, visuals=False)
+            model = scene.load_ball_rollout_model(self.physics)
             datas = [mujoco.MjData(model) for _ in range(self.nthread)]
             self._ball = (model, datas, SensorLayout.from_model(model))
         return self._ball

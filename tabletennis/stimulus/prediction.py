@@ -35,11 +35,8 @@ PREDICTION_SEGMENTS = (384, 96)
 
 @functools.cache
 def _ball_model(physics: str) -> mujoco.MjModel:
-    """The ball-only scene under a profile, compiled once per profile (rollouts only read it).
-
-    Without its visual-only geoms: the same flight, about a tenth less time per step.
-    """
-    return scene.load_model("ball_scene", physics, visuals=False)
+    """The ball-only scene under a profile, compiled once per profile (rollouts only read it)."""
+    return scene.load_ball_rollout_model(physics)
 
 
 def _crossings(x: np.ndarray, contact: np.ndarray) -> dict[str, np.ndarray]:
