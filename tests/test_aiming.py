@@ -1,6 +1,6 @@
 import numpy as np
 
-from tabletennis.physics.flight import SHOOTING_TOLERANCE, FlightModel
+from tabletennis.physics.flight import SHOOTING_TOLERANCE, FlightModel, fly_to_end
 from tabletennis.physics.profiles import LEGACY_AIMING, PROFILES
 from tabletennis.primitives.aiming import (
     LANDING_Z,
@@ -23,6 +23,61 @@ def test_flight_without_drag_is_a_parabola():
     acc = (vs[0, 1] - v[0]) / 1e-3
     expected = np.array([0, 0, -9.81]) - AIM_FLIGHT.drag * np.linalg.norm(v[0]) * v[0]
     np.testing.assert_allclose(acc, expected, rtol=1e-2)
+
+
+def _plain_rk4(p, v, duration, model, n, spin):
+    """The flight model's RK4 written plainly, ball by ball (the spec ``fly`` must match)."""
+    g = np.array([0.0, 0.0, -9.81])
+
+    def acceleration(v, w):
+        speed = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        a = g - (model.drag * speed + model.linear_drag) * v
+        if w is not None and model.lift != 0.0:
+            cross = np.array([w[1] * v[2] - w[2] * v[1], w[2] * v[0] - w[0] * v[2],
+                              w[0] * v[1] - w[1] * v[0]])  # fmt: skip
+            a = a + model.lift * cross
+        return a
+
+    def rate(y, w_lift):
+        k = np.empty_like(y)
+        k[0:3], k[3:6] = y[3:6], acceleration(y[3:6], w_lift)
+        if len(y) == 9:
+            w = y[6:9]
+            k[6:9] = -(model.spin_decay * np.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+                       + model.linear_spin_decay) * w  # fmt: skip
+        return k
+
+    ends = []
+    for i in range(len(p)):
+        y = np.concatenate([p[i], v[i]] + ([] if spin is None else [spin[i]]))
+        h = duration[i] / n
+        lift_spin = (lambda s: s[6:9]) if spin is not None else (lambda s: None)
+        for _ in range(n):
+            k1 = rate(y, lift_spin(y))
+            y2 = y + 0.5 * h * k1
+            k2 = rate(y2, lift_spin(y2))
+            k3 = rate(y + 0.5 * h * k2, lift_spin(y2))  # the third stage lifts with y2's spin
+            y4 = y + h * k3
+            k4 = rate(y4, lift_spin(y4))
+            y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        ends.append(y[:3])
+    return np.array(ends)
+
+
+def test_batched_flight_is_the_plain_rk4_bit_for_bit():
+    # the batch shares buffers and views, not arithmetic: each ball flies as if alone
+    rng = np.random.default_rng(7)
+    for model in (PROFILES["sysid"].flight, PROFILES["ittf"].flight, AIM_FLIGHT, FlightModel()):
+        for n_balls in (1, 5, 40):
+            p, v = rng.normal(size=(n_balls, 3)), 6 * rng.normal(size=(n_balls, 3))
+            spin, tf = 80 * rng.normal(size=(n_balls, 3)), rng.uniform(0.2, 0.9, n_balls)
+            for w in (None, spin):
+                expected = _plain_rk4(p, v, tf, model, 13, w)
+                ps, _ = fly(p, v, tf, model, n=13, spin=w)
+                assert np.array_equal(ps[:, -1], expected)
+                assert np.array_equal(fly_to_end(p, v, tf, model, n=13, spin=w), expected)
+                one, _ = fly(p[:1], v[:1], tf[:1], model, n=13, spin=None if w is None else w[:1])
+                assert np.array_equal(one[0], ps[0])
 
 
 def test_outgoing_velocity_lands_on_target_with_drag():

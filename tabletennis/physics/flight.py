@@ -17,8 +17,6 @@ if TYPE_CHECKING:
     from tabletennis.physics.paddle_contact import PaddleResponse
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
-#: Row orders that give a cross product of (3, N) columns: (a x b)_i = a_j b_k - a_k b_j.
-_NEXT, _AFTER_NEXT = [1, 2, 0], [2, 0, 1]
 
 
 @dataclass(frozen=True)
@@ -41,27 +39,6 @@ class FlightModel:
     lift: float = 0.0
     spin_decay: float = 0.0
     linear_spin_decay: float = 0.0
-
-    def acceleration_columns(self, v: np.ndarray, w: np.ndarray | None) -> np.ndarray:
-        """Linear acceleration at velocities ``v`` and spins ``w`` (None: no spin).
-
-        On (3, N) columns (x, y, z rows), the layout ``fly`` integrates.
-        """
-        speed = np.sqrt(_sum_of_rows(v * v))
-        a = GRAVITY[:, None] - (self.drag * speed + self.linear_drag) * v
-        if w is not None and self.lift != 0.0:
-            a = a + self.lift * (w[_NEXT] * v[_AFTER_NEXT] - w[_AFTER_NEXT] * v[_NEXT])
-        return a
-
-    def spin_rate_columns(self, w: np.ndarray) -> np.ndarray:
-        """Spin change per second at spins ``w``, on (3, N) columns."""
-        rate = self.spin_decay * np.sqrt(_sum_of_rows(w * w))
-        return -(rate + self.linear_spin_decay) * w
-
-
-def _sum_of_rows(x: np.ndarray) -> np.ndarray:
-    """``x[0] + x[1] + x[2]`` of (3, N) columns: a row norm's sum, in the order numpy adds it."""
-    return x[0] + x[1] + x[2]
 
 
 #: Spin the paddle gives a return, as a fraction of rolling on the incoming velocity along the
@@ -112,35 +89,115 @@ def fly(
     Returns:
         Positions (N, n + 1, 3) and velocities (N, n + 1, 3) at ``n + 1`` equally spaced times.
     """
+    rows = _integrate(position, velocity, duration, model, n, spin, trajectory=True)
+    return (
+        np.ascontiguousarray(rows[:, 0:3].transpose(2, 0, 1)),
+        np.ascontiguousarray(rows[:, 3:6].transpose(2, 0, 1)),
+    )
+
+
+def fly_to_end(
+    position: np.ndarray,
+    velocity: np.ndarray,
+    duration: np.ndarray,
+    model: FlightModel,
+    n: int = 60,
+    spin: np.ndarray | None = None,
+) -> np.ndarray:
+    """Where ``fly`` ends, bit for bit: the positions (N, 3) after ``duration``."""
+    rows = _integrate(position, velocity, duration, model, n, spin, trajectory=False)
+    return np.ascontiguousarray(rows[0, 0:3].T)
+
+
+def _integrate(position, velocity, duration, model, n, spin, *, trajectory):
+    """RK4 of ``fly`` on (rows, N) columns; returns rows 0-5 (position, velocity) per step.
+
+    Every step is a few whole-batch numpy calls into preallocated buffers through views made
+    once (at the batch sizes of planning the work is numpy's per-call overhead, so a batch
+    costs about what one ball does). The arithmetic is ``FlightModel``'s equations term by term,
+    each stage's lift with the spin the integration rule gives it, so the
+    result does not depend on the batch a ball flies in (``tests/test_aiming.py`` checks it
+    bit for bit against the plain RK4 of ``FlightModel``'s equations).
+
+    Returns:
+        (n + 1, 6, N) with ``trajectory``, else (1, 6, N): the last state only.
+    """
     p = np.array(position, dtype=float, ndmin=2)
     v = np.array(velocity, dtype=float, ndmin=2)
     h = np.broadcast_to(np.asarray(duration, dtype=float), p.shape[:1]) / n
     half, sixth = 0.5 * h, h / 6
-    # the state as columns: rows 0-2 position, 3-5 velocity, 6-8 spin (without spin: 6 rows)
-    y = np.concatenate([p.T, v.T] + ([] if spin is None else [_spin_columns(spin, p.shape)]))
     spinning = spin is not None
+    # the state as columns: rows 0-2 position, 3-5 velocity, 6-8 spin (without spin: 6 rows)
+    y = np.concatenate([p.T, v.T] + ([_spin_columns(spin, p.shape)] if spinning else []))
+    rows, count = y.shape
+    out = np.empty((n + 1 if trajectory else 1, 6, count))
+    out[0] = y[:6]
+    terms = rows // 3 - 1  # velocity (and spin): the rows whose norms scale their own rate
+    square, speed = np.empty((terms, 3, count)), np.empty((terms, count))
+    square_rows, speed_rows = (square[:, 0], square[:, 1], square[:, 2]), speed[:, None, :]
+    scale = np.array([[model.drag], [model.spin_decay]])[:terms]
+    offset = np.array([[model.linear_drag], [model.linear_spin_decay]])[:terms]
+    gravity = GRAVITY[:, None]
+    lift = np.float64(model.lift) if spinning and model.lift != 0.0 else None
+    # velocity and lift spin with rows 0 1 2 0 1, so that the cross product's rows are views
+    v5, w5 = np.empty((5, count)), np.empty((5, count))
+    cross, other = np.empty((3, count)), np.empty((3, count))
+    cross_views = (w5[1:4], v5[2:5], w5[2:5], v5[1:4])
+    scratch = np.empty_like(y)
 
-    def rate(stage: np.ndarray, w_lift: np.ndarray | None) -> np.ndarray:
-        k = np.empty_like(stage)
-        k[0:3] = stage[3:6]
-        k[3:6] = model.acceleration_columns(stage[3:6], w_lift)
-        if spinning:
-            k[6:9] = model.spin_rate_columns(stage[6:9])
-        return k
+    def stage_views(stage: np.ndarray, w_lift: np.ndarray | None, k: np.ndarray) -> tuple:
+        lifted = None if lift is None else (stage[3:6], stage[3:5], w_lift, w_lift[0:2])
+        return (stage[3:6], stage[3:].reshape(square.shape), k, k[0:3], k[3:6],
+                k[3:].reshape(square.shape), k[6:9] if spinning else None, lifted)  # fmt: skip
 
-    positions, velocities = [p], [v]
-    for _ in range(n):  # over integration steps; every step is a whole-batch operation
-        k1 = rate(y, y[6:9] if spinning else None)
-        y2 = y + half * k1
-        k2 = rate(y2, y2[6:9] if spinning else None)
-        # the third stage's lift uses the second stage's spin (the model's integration rule)
-        k3 = rate(y + half * k2, y2[6:9] if spinning else None)
-        y4 = y + h * k3
-        k4 = rate(y4, y4[6:9] if spinning else None)
-        y = y + sixth * (k1 + 2 * k2 + 2 * k3 + k4)
-        positions.append(y[0:3].T)
-        velocities.append(y[3:6].T)
-    return np.stack(positions, axis=1), np.stack(velocities, axis=1)
+    def rate(views: tuple) -> None:
+        velocity_rows, moving, _, k_position, k_velocity, k_moving, k_spin, lifted = views
+        np.copyto(k_position, velocity_rows)
+        np.multiply(moving, moving, out=square)
+        np.add(square_rows[0], square_rows[1], out=speed)
+        np.add(speed, square_rows[2], out=speed)
+        np.sqrt(speed, out=speed)
+        np.multiply(scale, speed, out=speed)
+        np.add(speed, offset, out=speed)  # k |v| + c (and d |w| + e)
+        np.multiply(speed_rows, moving, out=k_moving)
+        np.subtract(gravity, k_velocity, out=k_velocity)  # g - (k |v| + c) v
+        if k_spin is not None:
+            np.negative(k_spin, out=k_spin)  # -(d |w| + e) w
+        if lifted is not None:  # + lift (w x v), w x v = w[i+1] v[i+2] - w[i+2] v[i+1]
+            np.copyto(v5[0:3], lifted[0])
+            np.copyto(v5[3:5], lifted[1])
+            np.copyto(w5[0:3], lifted[2])
+            np.copyto(w5[3:5], lifted[3])
+            np.multiply(cross_views[0], cross_views[1], out=cross)
+            np.multiply(cross_views[2], cross_views[3], out=other)
+            np.subtract(cross, other, out=cross)
+            np.multiply(lift, cross, out=cross)
+            np.add(k_velocity, cross, out=k_velocity)
+
+    y2, y3, y4 = (np.empty_like(y) for _ in range(3))
+    k1, k2, k3, k4 = (np.empty_like(y) for _ in range(4))
+    spin_of = (lambda s: s[6:9]) if spinning else (lambda s: None)
+    # the third stage's lift uses the second stage's spin (the model's integration rule)
+    stages = [stage_views(y, spin_of(y), k1), stage_views(y2, spin_of(y2), k2),
+              stage_views(y3, spin_of(y2), k3), stage_views(y4, spin_of(y4), k4)]  # fmt: skip
+    for step in range(1, n + 1):  # over integration steps; every step is a whole-batch operation
+        rate(stages[0])
+        np.add(y, np.multiply(half, k1, out=scratch), out=y2)
+        rate(stages[1])
+        np.add(y, np.multiply(half, k2, out=scratch), out=y3)
+        rate(stages[2])
+        np.add(y, np.multiply(h, k3, out=scratch), out=y4)
+        rate(stages[3])
+        # y + h / 6 (k1 + 2 k2 + 2 k3 + k4), summed in that order
+        np.add(k1, np.multiply(2.0, k2, out=scratch), out=k1)
+        np.add(k1, np.multiply(2.0, k3, out=scratch), out=k1)
+        np.add(k1, k4, out=k1)
+        np.add(y, np.multiply(sixth, k1, out=k1), out=y)
+        if trajectory:
+            out[step] = y[:6]
+    if not trajectory:
+        out[0] = y[:6]
+    return out
 
 
 def _spin_columns(spin: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
@@ -202,10 +259,10 @@ def outgoing_velocity(
     for k in range(iterations):
         if not shooting.size:
             break
-        ps, _ = fly(
+        landing = fly_to_end(
             p[shooting], v[shooting], tf[shooting], model, spin=None if w is None else w[shooting]
         )
-        new_miss = ps[:, -1] - tgt[shooting]
+        new_miss = landing - tgt[shooting]
         if k:  # Broyden: the sensitivity now maps the last step onto the change of the miss
             s = step[shooting]
             change = new_miss - miss[shooting] - np.einsum("nij,nj->ni", sensitivity[shooting], s)

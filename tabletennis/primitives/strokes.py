@@ -98,7 +98,7 @@ def generalize_strokes(
     radius: tuple[float, float] = GENERALIZATION_RADIUS,
     iterations: int = 25,
     aiming: AimingModel | None = None,
-    flight_time: float | None = None,
+    flight_time: float | np.ndarray | None = None,
     spin: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Adapt primitives to predicted balls: new ``q_hit``, ``qd_hit`` and IK success (N,).
@@ -108,7 +108,8 @@ def generalize_strokes(
     there for the predicted incoming velocity (with ``aiming``, default ``aiming_model()``: the
     measured contact under the default profile; the physics profile's aiming
     model, and the balls' ``spin`` where the model knows the contact) and a return of
-    ``flight_time`` s (default: the library's); IK starts from the primitive's ``q_hit``.
+    ``flight_time`` s (per ball or one for all; default: the library's); IK starts from the
+    primitive's ``q_hit``.
     """
     indices = np.asarray(indices, dtype=int)
     point = _generalized_point(library, indices, position, radius)
@@ -244,29 +245,36 @@ def plan_strokes(
         feasible = valid & _feasible(q_hit, qd_hit, duration, ret)
         target = library.stacked("target")[indices]
         return StrokePlan(q_hit, qd_hit, arrival - duration, duration, ret, feasible, target)
-    # the first (flight time, duration) that keeps the generalised stroke within the limits
+    # the first (flight time, duration) that keeps the generalised stroke within the limits;
+    # the strokes the library's own flight time leaves infeasible are generalised for every
+    # longer one at once (one batch: a ball's generalisation does not depend on its batch)
     feasible = np.zeros(n, dtype=bool)
     base = library_flight_time(library)
-    for offset in RETURN_FLIGHT_OFFSETS:
+    for offsets in (RETURN_FLIGHT_OFFSETS[:1], RETURN_FLIGHT_OFFSETS[1:]):
         rows = np.flatnonzero(valid & ~feasible)
         if not rows.size:
             break
-        q, qd, ok = generalize_strokes(
-            library, indices[rows], position[rows], velocity[rows],
-            aiming=aiming, flight_time=base + offset, spin=spin[rows],
+        tried = np.tile(rows, len(offsets))
+        q_all, qd_all, ok_all = generalize_strokes(
+            library, indices[tried], position[tried], velocity[tried], aiming=aiming,
+            flight_time=np.repeat(base + np.asarray(offsets), rows.size), spin=spin[tried],
         )  # fmt: skip
-        if offset == 0.0:  # an infeasible stroke keeps its first generalisation
-            q_hit[rows], qd_hit[rows] = q, qd
-        for longest in STROKE_DURATIONS:
-            todo = np.flatnonzero(ok)
-            if not todo.size:
-                break
-            dur = _duration(np.maximum(nominal[rows[todo]], longest), arrival[rows[todo]])
-            good = _feasible(q[todo], qd[todo], dur, ret[rows[todo]])
-            done = rows[todo[good]]
-            q_hit[done], qd_hit[done], duration[done] = q[todo[good]], qd[todo[good]], dur[good]
-            feasible[done] = True
-            ok[todo[good]] = False
+        for j, offset in enumerate(offsets):
+            part = slice(j * rows.size, (j + 1) * rows.size)
+            q, qd, ok = q_all[part], qd_all[part], ok_all[part] & ~feasible[rows]
+            if offset == 0.0:  # an infeasible stroke keeps its first generalisation
+                q_hit[rows], qd_hit[rows] = q, qd
+            for longest in STROKE_DURATIONS:
+                todo = np.flatnonzero(ok)
+                if not todo.size:
+                    break
+                dur = _duration(np.maximum(nominal[rows[todo]], longest), arrival[rows[todo]])
+                good = _feasible(q[todo], qd[todo], dur, ret[rows[todo]])
+                done = rows[todo[good]]
+                q_hit[done], qd_hit[done] = q[todo[good]], qd[todo[good]]
+                duration[done] = dur[good]
+                feasible[done] = True
+                ok[todo[good]] = False
     target = default_target(_generalized_point(library, indices, position))
     return StrokePlan(q_hit, qd_hit, arrival - duration, duration, ret, feasible, target)
 
