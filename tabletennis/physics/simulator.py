@@ -522,9 +522,11 @@ class BatchSimulator:
                 wrong |= ~np.isfinite(sensors).all(axis=2) & keep
                 bad[ids] |= wrong.any(axis=1)
                 frontier[ids] = np.minimum(r + length, horizon)
-                # where each goes on from: its last state whose step had no contact
-                busy = contact[contacts, ids].any(axis=0) | arm[ids]
-                nxt = _last_free(busy, r, frontier[ids])
+                # where each goes on from: its last state whose step had no contact (the
+                # columns of this segment only: the rest cannot change the answer)
+                lo, hi = int(r.min()), int(frontier[ids].max())
+                busy = contact[contacts, ids, lo:hi].any(axis=0) | arm[ids, lo:hi]
+                nxt = _last_free(busy, r - lo, frontier[ids] - lo) + lo
                 at = nxt - r - 1  # row of that state in ``states`` (-1: the initial state)
                 got = at >= 0
                 if ph == 0:
@@ -540,13 +542,14 @@ class BatchSimulator:
                     )  # fmt: skip
             active = np.flatnonzero(phase < 2)
             f = frontier[active]
+            seen = slice(0, int(f.max()))  # the columns simulated so far (the rest are False)
             decided, _, by_touch = ball_decided(
-                *(contact[c, active] for c in range(5)),
+                *(contact[c, active, seen] for c in range(5)),
                 f,
-                robot=contact[5, active],
-                face=contact[6, active],
+                robot=contact[5, active, seen],
+                face=contact[6, active, seen],
             )
-            collided = arm[active].any(axis=1)
+            collided = arm[active, seen].any(axis=1)
             arm_done = collided | (f >= arm_clear[active]) | (phase[active] == 1)
             # a ball that touched the robot goes on until it flies alone (its blade distance)
             decided &= ~by_touch | (phase[active] == 1)
