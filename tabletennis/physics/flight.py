@@ -114,46 +114,53 @@ def _integrate(position, velocity, duration, model, n, spin, *, trajectory):
 
     Every step is a few whole-batch numpy calls into preallocated buffers through views made
     once (at the batch sizes of planning the work is numpy's per-call overhead, so a batch
-    costs about what one ball does). The arithmetic is ``FlightModel``'s equations term by term,
-    each stage's lift with the spin the integration rule gives it, so the
-    result does not depend on the batch a ball flies in (``tests/test_aiming.py`` checks it
-    bit for bit against the plain RK4 of ``FlightModel``'s equations).
+    costs about what one ball does). With spin the state carries the velocity and the spin
+    with their first two rows repeated (``v0 v1 v2 v0 v1``), so that the rows of ``w x v``
+    are views. The arithmetic is ``FlightModel``'s equations term by term, each stage's lift
+    with the spin the integration rule gives it, so the result does not depend on the batch a
+    ball flies in (``tests/test_aiming.py`` checks it bit for bit against the plain RK4 of
+    ``FlightModel``'s equations).
 
     Returns:
         (n + 1, 6, N) with ``trajectory``, else (1, 6, N): the last state only.
     """
     p = np.array(position, dtype=float, ndmin=2)
-    v = np.array(velocity, dtype=float, ndmin=2)
+    v = np.array(velocity, dtype=float, ndmin=2).T
     h = np.broadcast_to(np.asarray(duration, dtype=float), p.shape[:1]) / n
     half, sixth = 0.5 * h, h / 6
-    spinning = spin is not None
-    # the state as columns: rows 0-2 position, 3-5 velocity, 6-8 spin (without spin: 6 rows)
-    y = np.concatenate([p.T, v.T] + ([_spin_columns(spin, p.shape)] if spinning else []))
+    lifting = spin is not None and model.lift != 0.0
+    # rows: position (3), then velocity and spin, each (v0 v1 v2 v0 v1) with lift, else (3)
+    if spin is None:
+        parts, width = [v], 3
+    else:
+        w = _spin_columns(spin, p.shape)
+        parts, width = [v, v[0:2], w, w[0:2]], 5
+    y = np.concatenate([p.T] + parts)
     rows, count = y.shape
+    terms = (rows - 3) // width  # velocity (and spin): the rows whose norms scale their rate
     out = np.empty((n + 1 if trajectory else 1, 6, count))
     out[0] = y[:6]
-    terms = rows // 3 - 1  # velocity (and spin): the rows whose norms scale their own rate
     square, speed = np.empty((terms, 3, count)), np.empty((terms, count))
     square_rows, speed_rows = (square[:, 0], square[:, 1], square[:, 2]), speed[:, None, :]
     scale = np.array([[model.drag], [model.spin_decay]])[:terms]
     offset = np.array([[model.linear_drag], [model.linear_spin_decay]])[:terms]
-    gravity = GRAVITY[:, None]
-    lift = np.float64(model.lift) if spinning and model.lift != 0.0 else None
-    # velocity and lift spin with rows 0 1 2 0 1, so that the cross product's rows are views
-    v5, w5 = np.empty((5, count)), np.empty((5, count))
+    gravity = np.resize(GRAVITY, width)[:, None]  # (0 0 -9.81 0 0): the repeated rows too
+    lift = np.float64(model.lift)
     cross, other = np.empty((3, count)), np.empty((3, count))
-    cross_views = (w5[1:4], v5[2:5], w5[2:5], v5[1:4])
     scratch = np.empty_like(y)
 
-    def stage_views(stage: np.ndarray, w_lift: np.ndarray | None, k: np.ndarray) -> tuple:
-        lifted = None if lift is None else (stage[3:6], stage[3:5], w_lift, w_lift[0:2])
-        return (stage[3:6], stage[3:].reshape(square.shape), k, k[0:3], k[3:6],
-                k[3:].reshape(square.shape), k[6:9] if spinning else None, lifted)  # fmt: skip
+    def stage_views(stage: np.ndarray, lift_from: np.ndarray, k: np.ndarray) -> tuple:
+        moving, k_moving = (a[3:].reshape(terms, width, count) for a in (stage, k))
+        w5, v5 = lift_from[3 + width :], stage[3 : 3 + width]
+        crossing = (w5[1:4], v5[2:5], w5[2:5], v5[1:4]) if lifting else None
+        return (stage[3:6], moving, moving[:, 0:3], k[0:3], k[3 : 3 + width], k_moving,
+                k[3 + width :] if spin is not None else None, k[3:6], k[6:8], crossing)  # fmt: skip
 
     def rate(views: tuple) -> None:
-        velocity_rows, moving, _, k_position, k_velocity, k_moving, k_spin, lifted = views
+        (velocity_rows, moving, norms, k_position, k_velocity, k_moving, k_spin, k_v, k_v_again,
+         crossing) = views  # fmt: skip
         np.copyto(k_position, velocity_rows)
-        np.multiply(moving, moving, out=square)
+        np.multiply(norms, norms, out=square)
         np.add(square_rows[0], square_rows[1], out=speed)
         np.add(speed, square_rows[2], out=speed)
         np.sqrt(speed, out=speed)
@@ -163,23 +170,19 @@ def _integrate(position, velocity, duration, model, n, spin, *, trajectory):
         np.subtract(gravity, k_velocity, out=k_velocity)  # g - (k |v| + c) v
         if k_spin is not None:
             np.negative(k_spin, out=k_spin)  # -(d |w| + e) w
-        if lifted is not None:  # + lift (w x v), w x v = w[i+1] v[i+2] - w[i+2] v[i+1]
-            np.copyto(v5[0:3], lifted[0])
-            np.copyto(v5[3:5], lifted[1])
-            np.copyto(w5[0:3], lifted[2])
-            np.copyto(w5[3:5], lifted[3])
-            np.multiply(cross_views[0], cross_views[1], out=cross)
-            np.multiply(cross_views[2], cross_views[3], out=other)
+        if crossing is not None:  # + lift (w x v), w x v = w[i+1] v[i+2] - w[i+2] v[i+1]
+            np.multiply(crossing[0], crossing[1], out=cross)
+            np.multiply(crossing[2], crossing[3], out=other)
             np.subtract(cross, other, out=cross)
             np.multiply(lift, cross, out=cross)
-            np.add(k_velocity, cross, out=k_velocity)
+            np.add(k_v, cross, out=k_v)
+            np.add(k_v_again, cross[0:2], out=k_v_again)
 
     y2, y3, y4 = (np.empty_like(y) for _ in range(3))
     k1, k2, k3, k4 = (np.empty_like(y) for _ in range(4))
-    spin_of = (lambda s: s[6:9]) if spinning else (lambda s: None)
     # the third stage's lift uses the second stage's spin (the model's integration rule)
-    stages = [stage_views(y, spin_of(y), k1), stage_views(y2, spin_of(y2), k2),
-              stage_views(y3, spin_of(y2), k3), stage_views(y4, spin_of(y4), k4)]  # fmt: skip
+    stages = [stage_views(y, y, k1), stage_views(y2, y2, k2), stage_views(y3, y2, k3),
+              stage_views(y4, y4, k4)]  # fmt: skip
     for step in range(1, n + 1):  # over integration steps; every step is a whole-batch operation
         rate(stages[0])
         np.add(y, np.multiply(half, k1, out=scratch), out=y2)
