@@ -9,7 +9,7 @@ physics profile gives the ones of its MuJoCo ball (``PhysicsProfile.flight``).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -109,6 +109,21 @@ def fly_to_end(
     return np.ascontiguousarray(rows[0, 0:3].T)
 
 
+class _Stage(NamedTuple):
+    """Views of one RK4 stage's state and rate buffers (made once per flight)."""
+
+    velocity: np.ndarray  # the stage's velocity rows (3, N)
+    moving: np.ndarray  # velocity (and spin) rows as (terms, width, N)
+    norms: np.ndarray  # their first three rows: what the norms are taken of
+    k_position: np.ndarray  # the rate's position rows
+    k_velocity: np.ndarray  # the rate's velocity rows, repeats included
+    k_moving: np.ndarray  # the rate's velocity (and spin) rows as ``moving``
+    k_spin: np.ndarray | None  # the rate's spin rows, repeats included
+    k_acceleration: np.ndarray  # the rate's velocity rows 0-2
+    k_acceleration_again: np.ndarray  # and their repeats (rows 0-1)
+    crossing: tuple | None  # (w[1:4], v[2:5], w[2:5], v[1:4]) of the lift's spin and velocity
+
+
 def _integrate(position, velocity, duration, model, n, spin, *, trajectory):
     """RK4 of ``fly`` on (rows, N) columns; returns rows 0-5 (position, velocity) per step.
 
@@ -149,34 +164,41 @@ def _integrate(position, velocity, duration, model, n, spin, *, trajectory):
     cross, other = np.empty((3, count)), np.empty((3, count))
     scratch = np.empty_like(y)
 
-    def stage_views(stage: np.ndarray, lift_from: np.ndarray, k: np.ndarray) -> tuple:
+    def stage_views(stage: np.ndarray, lift_from: np.ndarray, k: np.ndarray) -> _Stage:
         moving, k_moving = (a[3:].reshape(terms, width, count) for a in (stage, k))
         w5, v5 = lift_from[3 + width :], stage[3 : 3 + width]
-        crossing = (w5[1:4], v5[2:5], w5[2:5], v5[1:4]) if lifting else None
-        return (stage[3:6], moving, moving[:, 0:3], k[0:3], k[3 : 3 + width], k_moving,
-                k[3 + width :] if spin is not None else None, k[3:6], k[6:8], crossing)  # fmt: skip
+        return _Stage(
+            velocity=stage[3:6],
+            moving=moving,
+            norms=moving[:, 0:3],
+            k_position=k[0:3],
+            k_velocity=k[3 : 3 + width],
+            k_moving=k_moving,
+            k_spin=k[3 + width :] if spin is not None else None,
+            k_acceleration=k[3:6],
+            k_acceleration_again=k[6:8],
+            crossing=(w5[1:4], v5[2:5], w5[2:5], v5[1:4]) if lifting else None,
+        )
 
-    def rate(views: tuple) -> None:
-        (velocity_rows, moving, norms, k_position, k_velocity, k_moving, k_spin, k_v, k_v_again,
-         crossing) = views  # fmt: skip
-        np.copyto(k_position, velocity_rows)
-        np.multiply(norms, norms, out=square)
+    def rate(views: _Stage) -> None:
+        np.copyto(views.k_position, views.velocity)
+        np.multiply(views.norms, views.norms, out=square)
         np.add(square_rows[0], square_rows[1], out=speed)
         np.add(speed, square_rows[2], out=speed)
         np.sqrt(speed, out=speed)
         np.multiply(scale, speed, out=speed)
         np.add(speed, offset, out=speed)  # k |v| + c (and d |w| + e)
-        np.multiply(speed_rows, moving, out=k_moving)
-        np.subtract(gravity, k_velocity, out=k_velocity)  # g - (k |v| + c) v
-        if k_spin is not None:
-            np.negative(k_spin, out=k_spin)  # -(d |w| + e) w
-        if crossing is not None:  # + lift (w x v), w x v = w[i+1] v[i+2] - w[i+2] v[i+1]
-            np.multiply(crossing[0], crossing[1], out=cross)
-            np.multiply(crossing[2], crossing[3], out=other)
+        np.multiply(speed_rows, views.moving, out=views.k_moving)
+        np.subtract(gravity, views.k_velocity, out=views.k_velocity)  # g - (k |v| + c) v
+        if views.k_spin is not None:
+            np.negative(views.k_spin, out=views.k_spin)  # -(d |w| + e) w
+        if views.crossing is not None:  # + lift (w x v), w x v = w[i+1] v[i+2] - w[i+2] v[i+1]
+            np.multiply(views.crossing[0], views.crossing[1], out=cross)
+            np.multiply(views.crossing[2], views.crossing[3], out=other)
             np.subtract(cross, other, out=cross)
             np.multiply(lift, cross, out=cross)
-            np.add(k_v, cross, out=k_v)
-            np.add(k_v_again, cross[0:2], out=k_v_again)
+            np.add(views.k_acceleration, cross, out=views.k_acceleration)
+            np.add(views.k_acceleration_again, cross[0:2], out=views.k_acceleration_again)
 
     y2, y3, y4 = (np.empty_like(y) for _ in range(3))
     k1, k2, k3, k4 = (np.empty_like(y) for _ in range(4))
