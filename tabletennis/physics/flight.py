@@ -114,7 +114,7 @@ class _Stage(NamedTuple):
 
     velocity: np.ndarray  # the stage's velocity rows (3, N)
     moving: np.ndarray  # velocity (and spin) rows as (terms, width, N)
-    norms: np.ndarray  # their first three rows: what the norms are taken of
+    norms: np.ndarray  # their first three rows, by component: what the norms are taken of
     k_position: np.ndarray  # the rate's position rows
     k_velocity: np.ndarray  # the rate's velocity rows, repeats included
     k_moving: np.ndarray  # the rate's velocity (and spin) rows as ``moving``
@@ -142,7 +142,6 @@ def _integrate(position, velocity, duration, model, n, spin, *, trajectory):
     p = np.array(position, dtype=float, ndmin=2)
     v = np.array(velocity, dtype=float, ndmin=2).T
     h = np.broadcast_to(np.asarray(duration, dtype=float), p.shape[:1]) / n
-    half, sixth = 0.5 * h, h / 6
     lifting = spin is not None and model.lift != 0.0
     # rows: position (3), then velocity and spin, each (v0 v1 v2 v0 v1) with lift, else (3)
     if spin is None:
@@ -155,11 +154,19 @@ def _integrate(position, velocity, duration, model, n, spin, *, trajectory):
     terms = (rows - 3) // width  # velocity (and spin): the rows whose norms scale their rate
     out = np.empty((n + 1 if trajectory else 1, 6, count))
     out[0] = y[:6]
-    square, speed = np.empty((terms, 3, count)), np.empty((terms, count))
-    square_rows, speed_rows = (square[:, 0], square[:, 1], square[:, 2]), speed[:, None, :]
-    scale = np.array([[model.drag], [model.spin_decay]])[:terms]
-    offset = np.array([[model.linear_drag], [model.linear_spin_decay]])[:terms]
-    gravity = np.resize(GRAVITY, width)[:, None]  # (0 0 -9.81 0 0): the repeated rows too
+    # the squares by component (3, terms, N), so that each component's rows are contiguous
+    square, speed = np.empty((3, terms, count)), np.empty((terms, count))
+    speed_rows = speed[:, None, :]
+
+    # every constant as a whole array of the operands' shape: the same products and sums,
+    # without numpy's broadcasting in the inner loop (its per-call cost rules at these sizes)
+    def full(values: np.ndarray, rows_: int) -> np.ndarray:
+        return np.ascontiguousarray(np.broadcast_to(values, (rows_, count)))
+
+    scale = full(np.array([[model.drag], [model.spin_decay]])[:terms], terms)
+    offset = full(np.array([[model.linear_drag], [model.linear_spin_decay]])[:terms], terms)
+    gravity = full(np.resize(GRAVITY, width)[:, None], width)  # (0 0 -9.81 0 0), repeats too
+    h, half, sixth = full(h, rows), full(0.5 * h, rows), full(h / 6, rows)
     lift = np.float64(model.lift)
     cross, other = np.empty((3, count)), np.empty((3, count))
     scratch = np.empty_like(y)
@@ -170,7 +177,7 @@ def _integrate(position, velocity, duration, model, n, spin, *, trajectory):
         return _Stage(
             velocity=stage[3:6],
             moving=moving,
-            norms=moving[:, 0:3],
+            norms=moving[:, 0:3].transpose(1, 0, 2),
             k_position=k[0:3],
             k_velocity=k[3 : 3 + width],
             k_moving=k_moving,
@@ -180,25 +187,25 @@ def _integrate(position, velocity, duration, model, n, spin, *, trajectory):
             crossing=(w5[1:4], v5[2:5], w5[2:5], v5[1:4]) if lifting else None,
         )
 
-    def rate(views: _Stage) -> None:
+    def rate(views: _Stage) -> None:  # outputs positional: numpy parses them faster than out=
         np.copyto(views.k_position, views.velocity)
-        np.multiply(views.norms, views.norms, out=square)
-        np.add(square_rows[0], square_rows[1], out=speed)
-        np.add(speed, square_rows[2], out=speed)
-        np.sqrt(speed, out=speed)
-        np.multiply(scale, speed, out=speed)
-        np.add(speed, offset, out=speed)  # k |v| + c (and d |w| + e)
-        np.multiply(speed_rows, views.moving, out=views.k_moving)
-        np.subtract(gravity, views.k_velocity, out=views.k_velocity)  # g - (k |v| + c) v
+        np.multiply(views.norms, views.norms, square)
+        np.add(square[0], square[1], speed)
+        np.add(speed, square[2], speed)
+        np.sqrt(speed, speed)
+        np.multiply(scale, speed, speed)
+        np.add(speed, offset, speed)  # k |v| + c (and d |w| + e)
+        np.multiply(speed_rows, views.moving, views.k_moving)
+        np.subtract(gravity, views.k_velocity, views.k_velocity)  # g - (k |v| + c) v
         if views.k_spin is not None:
-            np.negative(views.k_spin, out=views.k_spin)  # -(d |w| + e) w
+            np.negative(views.k_spin, views.k_spin)  # -(d |w| + e) w
         if views.crossing is not None:  # + lift (w x v), w x v = w[i+1] v[i+2] - w[i+2] v[i+1]
-            np.multiply(views.crossing[0], views.crossing[1], out=cross)
-            np.multiply(views.crossing[2], views.crossing[3], out=other)
-            np.subtract(cross, other, out=cross)
-            np.multiply(lift, cross, out=cross)
-            np.add(views.k_acceleration, cross, out=views.k_acceleration)
-            np.add(views.k_acceleration_again, cross[0:2], out=views.k_acceleration_again)
+            np.multiply(views.crossing[0], views.crossing[1], cross)
+            np.multiply(views.crossing[2], views.crossing[3], other)
+            np.subtract(cross, other, cross)
+            np.multiply(lift, cross, cross)
+            np.add(views.k_acceleration, cross, views.k_acceleration)
+            np.add(views.k_acceleration_again, cross[0:2], views.k_acceleration_again)
 
     y2, y3, y4 = (np.empty_like(y) for _ in range(3))
     k1, k2, k3, k4 = (np.empty_like(y) for _ in range(4))
@@ -207,17 +214,17 @@ def _integrate(position, velocity, duration, model, n, spin, *, trajectory):
               stage_views(y4, y4, k4)]  # fmt: skip
     for step in range(1, n + 1):  # over integration steps; every step is a whole-batch operation
         rate(stages[0])
-        np.add(y, np.multiply(half, k1, out=scratch), out=y2)
+        np.add(y, np.multiply(half, k1, scratch), y2)
         rate(stages[1])
-        np.add(y, np.multiply(half, k2, out=scratch), out=y3)
+        np.add(y, np.multiply(half, k2, scratch), y3)
         rate(stages[2])
-        np.add(y, np.multiply(h, k3, out=scratch), out=y4)
+        np.add(y, np.multiply(h, k3, scratch), y4)
         rate(stages[3])
         # y + h / 6 (k1 + 2 k2 + 2 k3 + k4), summed in that order
-        np.add(k1, np.multiply(2.0, k2, out=scratch), out=k1)
-        np.add(k1, np.multiply(2.0, k3, out=scratch), out=k1)
-        np.add(k1, k4, out=k1)
-        np.add(y, np.multiply(sixth, k1, out=k1), out=y)
+        np.add(k1, np.multiply(2.0, k2, scratch), k1)
+        np.add(k1, np.multiply(2.0, k3, scratch), k1)
+        np.add(k1, k4, k1)
+        np.add(y, np.multiply(sixth, k1, k1), y)
         if trajectory:
             out[step] = y[:6]
     if not trajectory:

@@ -114,6 +114,16 @@ def joint_velocity(q: np.ndarray, linear_velocity: np.ndarray, damping: float = 
     return jac.T @ np.linalg.solve(jac @ jac.T + damping * np.eye(6), twist)
 
 
+#: The identity of joint space; its corners are those of the task space (3 and 6 rows).
+_EYE = np.eye(N_JOINTS)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` of two 3-vectors as ``np.cross`` computes it, bit for bit, without its overhead."""
+    x, y, z = a
+    return np.array([y * b[2] - z * b[1], z * b[0] - x * b[2], x * b[1] - y * b[0]])
+
+
 def _ik_once(
     kin: _Kin,
     target_position: np.ndarray,
@@ -134,23 +144,23 @@ def _ik_once(
         pos, rot = kin.pose()
         normal = rot[:, 2]
         e_pos = target_position - pos
-        e_rot = np.cross(normal, target_normal)  # axis * sin(angle) turning normal to target
+        e_rot = _cross(normal, target_normal)  # axis * sin(angle) turning normal to target
         cos = float(np.clip(normal @ target_normal, -1.0, 1.0))
         if cos < 0:  # more than 90 degrees off: turn at full rate about a valid axis
             norm = np.linalg.norm(e_rot)
-            axis = e_rot / norm if norm > 1e-9 else np.cross(normal, [1.0, 0.0, 0.0])
+            axis = e_rot / norm if norm > 1e-9 else _cross(normal, _EYE[0])
             e_rot = axis / max(np.linalg.norm(axis), 1e-12)
         jp, jr = kin.jacobian()
-        proj = np.eye(3) - np.outer(normal, normal)  # rotation about the normal is free
+        proj = _EYE[:3, :3] - np.outer(normal, normal)  # rotation about the normal is free
         jac = np.vstack([jp, proj @ jr])
         err = np.concatenate([e_pos, proj @ e_rot])
         if np.linalg.norm(e_pos) < position_tolerance and np.arccos(cos) < angle_tolerance:
             break
-        jjt = jac @ jac.T + damping * np.eye(6)
+        jjt = jac @ jac.T + damping * _EYE[:6, :6]
         dq = jac.T @ np.linalg.solve(jjt, err)
-        # posture in the null space of the task
-        null = np.eye(N_JOINTS) - jac.T @ np.linalg.solve(jjt, jac)
-        dq += null @ (posture_gain * (rest - q))
+        if posture_gain:  # posture in the null space of the task (a zero pull adds zeros)
+            null = _EYE - jac.T @ np.linalg.solve(jjt, jac)
+            dq += null @ (posture_gain * (rest - q))
         step = np.max(np.abs(dq))
         if step > 0.3:
             dq *= 0.3 / step
