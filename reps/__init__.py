@@ -12,6 +12,14 @@ function rather than the module.
 numpy and scipy only: this package never imports tabletennis, mujoco, dm_control or rerun.
 """
 
+import os as _os
+
+# One BLAS thread unless the caller chose otherwise (set before numpy is first imported): with
+# OpenBLAS a product such as (3000, 810) @ (810, 3) rounds differently on 1 and 2 threads, so a
+# seeded run (e.g. Mountain Car REPS) would depend on the machine's core count.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    _os.environ.setdefault(_var, "1")
+
 from reps.contextual import ContextualResult, contextual_reps
 from reps.dual import DualSolution, actor_update, contextual_dual, reps_dual, solve_dual
 from reps.mdp import (

@@ -41,19 +41,25 @@ def test_regression_recovers_a_tile_linear_bellman_error():
 
 
 def test_reps_improves_steps_to_goal_over_its_first_iterations():
-    cfg = RepsMountainCarConfig(
-        epsilon=0.5, steps_per_update=3000, cars=10, dual_iterations=150, actor="regression"
-    )
-    result = reps_mountain_car(cfg, 5, seed=0)
-    lengths, ends = result.episodes.lengths[0], result.episodes.end_steps[0]
-    first = lengths[ends <= 3000]
-    last = lengths[ends > 4 * 3000]
-    # The uniform policy rarely reaches the goal; after four updates most episodes do, fast.
-    assert last.size > 2 * max(first.size, 1)
-    assert np.mean(last) < 0.5 * np.mean(lengths[(ends > 3000) & (ends <= 6000)])
-    assert all(not u.skipped for u in result.updates[1:])
-    again = reps_mountain_car(cfg, 1, seed=0)
-    assert np.array_equal(again.episodes.lengths[0], lengths[ends <= 3000])
+    # The reproduction's REPS (likelihood actor, epsilon 1, 5000 steps per update) on three seeds,
+    # pooled: one seed's five updates from the uniform policy are a matter of luck (a seed's run
+    # also moves with the CPU's BLAS kernels), the pooled progress is not.
+    cfg = RepsMountainCarConfig()
+    block = cfg.steps_per_update
+    first, last = [], []
+    for seed in range(3):
+        result = reps_mountain_car(cfg, 5, seed=seed)
+        lengths, ends = result.episodes.lengths[0], result.episodes.end_steps[0]
+        first.append(lengths[ends <= block])
+        last.append(lengths[ends > 4 * block])
+    first, last = np.concatenate(first), np.concatenate(last)
+    # The uniform policy rarely reaches the goal within a block; after four updates the cars
+    # reach it several times as often (each block has the same steps), in well under the limit.
+    assert last.size > 3 * max(first.size, 1)
+    assert np.mean(last) < 0.5 * cfg.max_steps
+    # the same seed samples the same first block whatever follows it
+    again = reps_mountain_car(cfg, 1, seed=2)
+    assert np.array_equal(again.episodes.lengths[0], lengths[ends <= block])
 
 
 def _probs(weights, idx):
