@@ -104,6 +104,10 @@ def paddle_velocity(q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return twist[:3], twist[3:]
 
 
+#: The identity of joint space; its corners are those of the task space (3 and 6 rows).
+_EYE = np.eye(N_JOINTS)
+
+
 def joint_velocity(q: np.ndarray, linear_velocity: np.ndarray, damping: float = 1e-6) -> np.ndarray:
     """Joint velocities (7,) that move the paddle centre at ``linear_velocity`` without rotating.
 
@@ -111,11 +115,7 @@ def joint_velocity(q: np.ndarray, linear_velocity: np.ndarray, damping: float = 
     """
     jac = paddle_jacobian(q)
     twist = np.concatenate([np.asarray(linear_velocity, dtype=float), np.zeros(3)])
-    return jac.T @ np.linalg.solve(jac @ jac.T + damping * np.eye(6), twist)
-
-
-#: The identity of joint space; its corners are those of the task space (3 and 6 rows).
-_EYE = np.eye(N_JOINTS)
+    return jac.T @ np.linalg.solve(jac @ jac.T + damping * _EYE[:6, :6], twist)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
