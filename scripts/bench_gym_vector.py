@@ -22,12 +22,12 @@ import time
 import numpy as np
 
 from reps.softmax import sample_categorical, softmax_probabilities
-from tabletennis.backends import LocalBackend
-from tabletennis.evaluation import evaluate
-from tabletennis.gym import PrimitiveSelectionVectorEnv
+from tabletennis.envs.gym import PrimitiveSelectionVectorEnv
 from tabletennis.physics.outcomes import Outcome
 from tabletennis.policy.gating import initial_policy
 from tabletennis.primitives.library import default_library
+from tabletennis.runs.backends import LocalBackend
+from tabletennis.runs.evaluation import evaluate
 from tabletennis.stimulus.source import BallSource
 
 

@@ -22,12 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-from tabletennis.episodes import play_episodes, record_episodes
 from tabletennis.io import recording
 from tabletennis.physics.simulator import BatchSimulator
 from tabletennis.policy.gating import initial_policy
 from tabletennis.primitives.library import default_library, load_library
 from tabletennis.primitives.strokes import build_controls
+from tabletennis.runs.episodes import play_episodes, record_episodes
 from tabletennis.stimulus.launcher import launch_balls
 from tabletennis.stimulus.prediction import predict_hitting_plane
 

@@ -10,7 +10,7 @@ threads is built, so the one-core run really has one):
   real strokes from the pipeline's own overhead;
 - the batched simulator: ``BatchSimulator.run`` (initial states, chunked rollouts, labels) on
   those same controls;
-- the pipeline: ``tabletennis.evaluation.play_policy`` with the distance prior on the local
+- the pipeline: ``tabletennis.runs.evaluation.play_policy`` with the distance prior on the local
   backend (launch with its ball-only hitting-plane prediction, features, gating, stroke planning
   with generalisation, controls, batched simulation, labelling) in episodes and arm-scene steps
   per second, in both simulation modes side by side: the decisive one (the default: the full
@@ -46,9 +46,6 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from tabletennis.backends import LocalBackend, ProcessBackend
-from tabletennis.episodes import controls_from_plan, plan_strokes, simulate_episodes, stroke_window
-from tabletennis.evaluation import BallSource, play_policy
 from tabletennis.physics import scene
 from tabletennis.physics.balls import initial_ball_states
 from tabletennis.physics.constants import EPISODE_STEPS
@@ -56,6 +53,14 @@ from tabletennis.physics.outcomes import SensorLayout, label_sensordata
 from tabletennis.physics.simulator import BatchSimulator
 from tabletennis.policy.gating import initial_policy
 from tabletennis.primitives.library import default_library
+from tabletennis.runs.backends import LocalBackend, ProcessBackend
+from tabletennis.runs.episodes import (
+    controls_from_plan,
+    plan_strokes,
+    simulate_episodes,
+    stroke_window,
+)
+from tabletennis.runs.evaluation import BallSource, play_policy
 from tabletennis.stimulus.prediction import predict_hitting_plane
 
 _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS

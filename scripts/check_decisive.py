@@ -2,7 +2,7 @@
 
 The episodes are drawn as ``evaluate`` draws them (batch b from ``default_rng([seed, b])``: the
 serves of ``--launcher``, then the primitive choices of the ``--policy``, uniform by default),
-and every batch is played in both modes (``tabletennis.episodes.simulate_episodes`` with and
+and every batch is played in both modes (``tabletennis.runs.episodes.simulate_episodes`` with and
 without ``full_horizon``). With ``--save PREFIX`` the outcomes of both modes so far are written
 after every batch (``PREFIX-full.npz``, ``PREFIX-decisive.npz``), so a long run that is stopped
 still leaves matched results; ``--report PREFIX [PREFIX ...]`` compares saved results without
@@ -25,11 +25,11 @@ import time
 
 import numpy as np
 
-from tabletennis.episodes import simulate_episodes
 from tabletennis.physics.outcomes import Outcome
 from tabletennis.physics.simulator import BatchSimulator
 from tabletennis.policy.gating import initial_policy
 from tabletennis.primitives.library import default_library
+from tabletennis.runs.episodes import simulate_episodes
 from tabletennis.stimulus.source import BallSource
 
 FIELDS = ("episode", "label", "landing_point", "hit_time", "min_paddle_distance")

@@ -4,7 +4,8 @@ The learner sees only the Gymnasium interface: the vectorised ``tabletennis/Prim
 (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``), whose observations are
 the stimulus features φ(s) and whose actions are primitive indices. It is a softmax policy
 π(a | s) = softmax(W φ(s)) trained by REINFORCE (likelihood-ratio policy gradient with the
-batch's mean reward as baseline, plain gradient ascent). REPS (``tabletennis.training.train``)
+batch's mean reward as baseline, plain gradient ascent). REPS
+(``tabletennis.learning.training.train``)
 gets the same number of training balls, in the same batches, from the same initial gating.
 Both final policies, and the initial one, are then evaluated by ``evaluate`` on the same fresh
 balls (seed ``--eval-seed``).
@@ -19,12 +20,12 @@ import argparse
 import gymnasium
 import numpy as np
 
-import tabletennis.gym  # noqa: F401  (registers the environments)
+import tabletennis.envs.gym  # noqa: F401  (registers the environments)
 from reps.softmax import sample_categorical, softmax_probabilities
-from tabletennis.evaluation import evaluate
+from tabletennis.learning.training import TrainingConfig, train
 from tabletennis.policy.gating import initial_policy
 from tabletennis.primitives.library import default_library
-from tabletennis.training import TrainingConfig, train
+from tabletennis.runs.evaluation import evaluate
 
 
 def reinforce(

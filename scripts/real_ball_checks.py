@@ -25,7 +25,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import tabletennis.episodes as episodes  # noqa: E402
+import tabletennis.runs.episodes as episodes  # noqa: E402
 from tabletennis.physics.outcomes import Outcome  # noqa: E402
 from tabletennis.physics.paddle_contact import aiming_model  # noqa: E402
 from tabletennis.physics.profiles import LEGACY_AIMING  # noqa: E402

@@ -31,7 +31,7 @@ import numpy as np  # noqa: E402
 from reps.benchmarks.mountain_car import curve_by_episode, curve_by_steps  # noqa: E402
 from reps.benchmarks.mountain_car_reps import RepsMountainCarConfig, reps_mountain_car  # noqa: E402
 from reps.benchmarks.sarsa import SarsaConfig, sarsa_lambda  # noqa: E402
-from tabletennis.commands._common import progress_bar  # noqa: E402
+from tabletennis.cli.common import progress_bar  # noqa: E402
 
 # SARSA's meta-parameters: the best of scripts/tune_sarsa.py (recorded in scripts/tune_sarsa.json).
 SARSA_ALPHA = 1.6

@@ -61,11 +61,9 @@ from scipy import stats  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from reps.softmax import mean_entropy  # noqa: E402
-from tabletennis.backends import LocalBackend  # noqa: E402
-from tabletennis.evaluation import evaluate, wilson_interval  # noqa: E402
-from tabletennis.io.files import atomic_write_text  # noqa: E402
+from tabletennis.base.files import atomic_write_text  # noqa: E402
 from tabletennis.io.plots import curve_panels, heat_maps  # noqa: E402
-from tabletennis.oracle import oracle  # noqa: E402
+from tabletennis.learning.training import TrainingConfig, train  # noqa: E402
 from tabletennis.physics.outcomes import Outcome  # noqa: E402
 from tabletennis.policy.features import StimulusFeatures  # noqa: E402
 from tabletennis.policy.gating import (  # noqa: E402
@@ -81,8 +79,10 @@ from tabletennis.primitives.library import (  # noqa: E402
     default_library,
     load_library,
 )
+from tabletennis.runs.backends import LocalBackend  # noqa: E402
+from tabletennis.runs.evaluation import evaluate, wilson_interval  # noqa: E402
+from tabletennis.runs.oracle import oracle  # noqa: E402
 from tabletennis.stimulus.source import BallSource  # noqa: E402
-from tabletennis.training import TrainingConfig, train  # noqa: E402
 
 EVAL_SEED = 10_000  # evaluation seeds differ from every training seed
 ORACLE_SEED = 20_000  # the oracle's balls differ from every training and evaluation ball

@@ -21,9 +21,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from tabletennis.evaluation import wilson_interval  # noqa: E402
-from tabletennis.io.files import atomic_write_text  # noqa: E402
+from tabletennis.base.files import atomic_write_text  # noqa: E402
 from tabletennis.io.plots import curve_panels  # noqa: E402
+from tabletennis.runs.evaluation import wilson_interval  # noqa: E402
 
 #: (panel, label, run-name prefix, launcher of the fresh evaluation)
 RUNS = (

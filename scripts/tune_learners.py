@@ -36,8 +36,8 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from test_evaluation import FakeBackend, FakeLibrary, FakeSource  # noqa: E402
 
-from tabletennis.io.files import atomic_write_text  # noqa: E402
-from tabletennis.training import TrainingConfig, train  # noqa: E402
+from tabletennis.base.files import atomic_write_text  # noqa: E402
+from tabletennis.learning.training import TrainingConfig, train  # noqa: E402
 
 GRID: dict[str, dict[str, list[float]]] = {
     "reps": {"epsilon": [0.1, 0.3, 0.5, 1.0, 2.0]},

@@ -16,17 +16,17 @@ from pathlib import Path
 
 import numpy as np
 
-from tabletennis.episodes import episode_captions, simulate_episodes
-from tabletennis.evaluation import DEFAULT_BATCH_SIZE, play_policy
-from tabletennis.io.files import atomic_output
+from tabletennis.base.files import atomic_output
 from tabletennis.io.recording import DEFAULT_STATE_STRIDE
 from tabletennis.io.rendering import episode_frames, write_video
-from tabletennis.physics.balls import IncomingBalls
 from tabletennis.physics.outcomes import Outcome
 from tabletennis.physics.simulator import BatchSimulator
 from tabletennis.policy.gating import initial_policy
 from tabletennis.primitives.library import default_library
+from tabletennis.runs.episodes import episode_captions, simulate_episodes
+from tabletennis.runs.evaluation import DEFAULT_BATCH_SIZE, play_policy
 from tabletennis.stimulus.source import BallSource
+from tabletennis.stimulus.types import IncomingBalls
 
 
 def main() -> None:

@@ -31,8 +31,9 @@ _FORK_SERVER = r"""
 import json, os, signal, sys, tempfile, time, traceback
 import tabletennis.cli as cli
 # The commands import their heavy modules when they run: import them once, here, for all children.
-import tabletennis.evaluation, tabletennis.policy.gating, tabletennis.primitives.library
-import tabletennis.training, tabletennis.oracle, tabletennis.ray_backend, tabletennis.episodes
+import tabletennis.runs.evaluation, tabletennis.policy.gating, tabletennis.primitives.library
+import tabletennis.learning.training, tabletennis.runs.oracle, tabletennis.runs.ray_backend
+import tabletennis.runs.episodes
 import tabletennis.io.rendering, tabletennis.stimulus.source, tqdm
 import tabletennis.io.recording, tabletennis.io.episode_plot, tabletennis.io.plots
 import matplotlib

@@ -44,9 +44,12 @@ def test_every_help_loads_no_heavy_module():
 
 def test_the_light_defaults_are_the_ones_the_library_uses():
     """One source of truth: the modules that use a default re-export the light module's."""
-    from tabletennis import defaults, evaluation, training, training_config
+    from tabletennis.base import defaults
     from tabletennis.io import recording
+    from tabletennis.learning import config as training_config
+    from tabletennis.learning import training
     from tabletennis.policy import gating, learners
+    from tabletennis.runs import evaluation
 
     assert training.TrainingConfig is training_config.TrainingConfig
     assert gating.DEFAULT_TEMPERATURE == training.TrainingConfig().temperature
@@ -87,7 +90,7 @@ def _run_with(monkeypatch, capsys, error: BaseException) -> tuple[int, str]:
 
 
 def test_a_usage_error_is_one_line_and_exit_2(monkeypatch, capsys):
-    from tabletennis.errors import UsageError
+    from tabletennis.base.errors import UsageError
 
     rc, err = _run_with(monkeypatch, capsys, UsageError("no such preset 'x'\nsecond line"))
     assert rc == 2

@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 from mujoco import rollout
 
-from tabletennis.episodes import simulate_episodes
 from tabletennis.physics import scene
 from tabletennis.physics.arm import (
     HOME_QPOS,
@@ -28,6 +27,7 @@ from tabletennis.physics.outcomes import Outcome
 from tabletennis.physics.simulator import BatchSimulator
 from tabletennis.policy.gating import initial_policy
 from tabletennis.primitives.library import default_library
+from tabletennis.runs.episodes import simulate_episodes
 from tabletennis.stimulus.launcher import launch
 
 

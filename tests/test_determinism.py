@@ -19,12 +19,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tabletennis.backends import LocalBackend
-from tabletennis.evaluation import BallSource, evaluate
+from tabletennis.learning.training import TrainingConfig, strip_timings, train
 from tabletennis.physics.simulator import BatchSimulator
 from tabletennis.policy.gating import initial_policy
 from tabletennis.primitives.library import default_library
-from tabletennis.training import TrainingConfig, strip_timings, train
+from tabletennis.runs.backends import LocalBackend
+from tabletennis.runs.evaluation import BallSource, evaluate
 
 
 def backend(threads: int, chunk_size: int) -> LocalBackend:
@@ -89,7 +89,7 @@ _BANDIT_RUN = """
 import json, sys
 sys.path.insert(0, sys.argv[1])
 from test_evaluation import FakeBackend, FakeLibrary, FakeSource
-from tabletennis.training import TrainingConfig, strip_timings, train
+from tabletennis.learning.training import TrainingConfig, strip_timings, train
 config = TrainingConfig(init="uniform", iterations=3, episodes_per_iteration=400, seed=9,
                         batch_size=200, reuse=1)
 result = train(config, library=FakeLibrary(), backend=FakeBackend(), source=FakeSource())

@@ -6,7 +6,7 @@ import numpy as np
 from absl.testing import absltest
 from dm_env import test_utils
 
-from tabletennis import env
+from tabletennis.envs import control as env
 from tabletennis.physics import scene
 from tabletennis.physics.outcomes import Outcome
 from tabletennis.primitives import aiming

@@ -5,10 +5,7 @@ import sys
 import numpy as np
 import pytest
 
-from tabletennis.episodes import play_episodes
-from tabletennis.oracle import oracle
 from tabletennis.physics.arm import HOME_QPOS, joint_dof_indices, joint_qpos_indices
-from tabletennis.physics.balls import Stimulus
 from tabletennis.physics.constants import EPISODE_STEPS, TIMESTEP
 from tabletennis.physics.outcomes import Outcome
 from tabletennis.physics.simulator import BatchSimulator
@@ -20,8 +17,11 @@ from tabletennis.primitives.strokes import (
     generalize_strokes,
     plan_strokes,
 )
+from tabletennis.runs.episodes import play_episodes
+from tabletennis.runs.oracle import oracle
 from tabletennis.stimulus.launcher import launch_balls
 from tabletennis.stimulus.prediction import predict_hitting_plane
+from tabletennis.stimulus.types import Stimulus
 
 
 @pytest.fixture(scope="module")

@@ -18,9 +18,9 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from fake_library import FakeLibrary  # noqa: E402
 
-from tabletennis.evaluation import evaluate, wilson_interval  # noqa: E402
 from tabletennis.physics.constants import HITTING_PLANE_X, HITTING_REGION_Y, HITTING_REGION_Z  # noqa: E402
 from tabletennis.policy.gating import initial_policy  # noqa: E402
+from tabletennis.runs.evaluation import evaluate, wilson_interval  # noqa: E402
 
 
 def test_wilson_interval_known_values():

@@ -1,4 +1,4 @@
-"""The Gymnasium environments (``tabletennis.gym``; skipped without the ``[gym]`` extra)."""
+"""The Gymnasium environments (``tabletennis.envs.gym``; skipped without the ``[gym]`` extra)."""
 
 from __future__ import annotations
 
@@ -9,13 +9,13 @@ gymnasium = pytest.importorskip("gymnasium")
 
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
-import tabletennis.gym as tg  # noqa: E402
+import tabletennis.envs.gym as tg  # noqa: E402
 from reps.softmax import sample_categorical, softmax_probabilities  # noqa: E402
-from tabletennis.evaluation import evaluate, play_policy  # noqa: E402
 from tabletennis.io.rendering import rendering_unavailable  # noqa: E402
 from tabletennis.physics.outcomes import Outcome  # noqa: E402
 from tabletennis.policy.gating import initial_policy  # noqa: E402
 from tabletennis.primitives.library import default_library  # noqa: E402
+from tabletennis.runs.evaluation import evaluate, play_policy  # noqa: E402
 from tabletennis.stimulus.source import BallSource  # noqa: E402
 
 

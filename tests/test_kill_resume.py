@@ -28,23 +28,23 @@ import numpy as np
 import pytest
 from test_bad_input import ForkedCli
 
-from tabletennis.commands.train import config_from_args
+from tabletennis.cli.train import config_from_args
+from tabletennis.learning.training import TIMING_KEYS, _read_checkpoint
 from tabletennis.policy.gating import GatingPolicy
-from tabletennis.training import TIMING_KEYS, _read_checkpoint
 
 #: Run in the fork server: children train on the synthetic bandit instead of the simulator.
 _BANDIT = f"""
 sys.path.insert(0, {str(Path(__file__).parent)!r})
 from test_evaluation import FakeBackend, FakeLibrary, FakeSource
-import tabletennis.backends, tabletennis.training
+import tabletennis.runs.backends, tabletennis.learning.training
 class _Backend(FakeBackend):
     def __init__(self, *args, **kwargs):
         super().__init__()
     def close(self):
         pass
-tabletennis.backends.LocalBackend = _Backend  # the commands import it from there when they run
-tabletennis.training._load_library = lambda config: FakeLibrary()
-tabletennis.training.BallSource = lambda *args, **kwargs: FakeSource()
+tabletennis.runs.backends.LocalBackend = _Backend  # the commands import it from there when they run
+tabletennis.learning.training._load_library = lambda config: FakeLibrary()
+tabletennis.learning.training.BallSource = lambda *args, **kwargs: FakeSource()
 """
 
 #: A tiny run: 8 iterations of 300 bandit episodes, re-using the previous iteration's samples

@@ -12,6 +12,7 @@ from test_training import run
 from reps.bandits import LinearPosterior
 from reps.policy_gradient import reinforce_gradient
 from reps.softmax import log_softmax
+from tabletennis.learning.training import TrainingConfig, strip_timings, train
 from tabletennis.policy.gating import initial_policy
 from tabletennis.policy.learners import (
     METHODS,
@@ -21,7 +22,6 @@ from tabletennis.policy.learners import (
     ReinforceLearner,
     tuned_default,
 )
-from tabletennis.training import TrainingConfig, strip_timings, train
 
 ITERATIONS = 6
 EPISODES = 300

@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from tabletennis.errors import UsageError
+from tabletennis.base.errors import UsageError
 from tabletennis.physics import reference, scene
 from tabletennis.physics.balls import BallStates
 from tabletennis.physics.constants import BALL_RADIUS, TABLE_HEIGHT
@@ -174,7 +174,7 @@ def test_profiles_are_json_describable():
 
 
 def test_resume_under_another_profile_is_refused(tmp_path):
-    from tabletennis.training import CHECKPOINT_VERSION, TrainingConfig, _read_checkpoint
+    from tabletennis.learning.training import CHECKPOINT_VERSION, TrainingConfig, _read_checkpoint
 
     ittf = TrainingConfig(out=str(tmp_path), physics="ittf")
     doc = {

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tabletennis.backends import EpisodeBatch, LocalBackend, ProcessBackend
-from tabletennis.commands._common import backend_from_args
-from tabletennis.errors import UsageError
+from tabletennis.base.errors import UsageError
+from tabletennis.cli.common import backend_from_args
+from tabletennis.runs.backends import EpisodeBatch, LocalBackend, ProcessBackend
 
 
 @pytest.fixture(scope="module")
@@ -33,8 +33,8 @@ def _assert_same(a, b):
 
 
 def test_workers_play_the_local_outcomes_whole_batches_or_split(library, workers):
-    from tabletennis.evaluation import evaluate
     from tabletennis.policy.gating import initial_policy
+    from tabletennis.runs.evaluation import evaluate
     from tabletennis.stimulus.launcher import launch
 
     rng = np.random.default_rng([7, 0])

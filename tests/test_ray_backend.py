@@ -15,10 +15,10 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from tabletennis.backends import EpisodeBatch, LocalBackend, play_split, split_batch  # noqa: E402
-from tabletennis.errors import UsageError  # noqa: E402
+from tabletennis.base.errors import UsageError  # noqa: E402
 from tabletennis.physics.outcomes import EpisodeOutcomes  # noqa: E402
-from tabletennis.ray_backend import (  # noqa: E402
+from tabletennis.runs.backends import EpisodeBatch, LocalBackend, play_split, split_batch  # noqa: E402
+from tabletennis.runs.ray_backend import (  # noqa: E402
     RAY_MISSING,
     RayBackend,
     check_reachable,
@@ -72,8 +72,8 @@ def _assert_same_outcomes(a, b):
 
 @needs_ray
 def test_evaluation_through_ray_equals_local(ray_session, library):
-    from tabletennis.evaluation import evaluate
     from tabletennis.policy.gating import initial_policy
+    from tabletennis.runs.evaluation import evaluate
 
     policy = initial_policy("uniform", library)  # varied outcomes
     kw = dict(episodes=20, library=library, seed=11, batch_size=8)
@@ -237,7 +237,7 @@ def test_backend_options_errors_are_one_line(capsys, monkeypatch):
 
 @needs_ray
 def test_oracle_through_ray_equals_the_simulator(ray_session, library):
-    from tabletennis.oracle import oracle
+    from tabletennis.runs.oracle import oracle
     from tabletennis.stimulus.launcher import launch_balls
 
     balls = launch_balls("default", 1, np.random.default_rng([2, 0]))

@@ -375,9 +375,9 @@ def pipeline(tmp_path_factory):
 
 
 def test_record_episodes_matches_an_independent_simulation(pipeline, tmp_path):
-    from tabletennis.episodes import play_episodes, record_episodes
     from tabletennis.physics.scene import ball_state_indices
     from tabletennis.primitives.strokes import build_controls
+    from tabletennis.runs.episodes import play_episodes, record_episodes
     from tabletennis.stimulus.prediction import predict_hitting_plane
 
     library, balls, simulator, _ = pipeline
@@ -444,7 +444,7 @@ def test_record_first_failures_of_an_evaluation(pipeline, tmp_path, capsys):
 
 
 def test_first_of_each_kind_picks_first_failures():
-    from tabletennis.commands.record import first_of_each_kind
+    from tabletennis.cli.record import first_of_each_kind
     from tabletennis.physics.outcomes import Outcome
 
     labels = np.array([Outcome.RETURNED, Outcome.NET, Outcome.MISS, Outcome.NET, Outcome.RETURNED])

@@ -23,7 +23,7 @@ import pytest
 from test_bad_input import ForkedCli
 from test_kill_resume import _BANDIT, assert_same_run, train_argv
 
-from tabletennis.io.files import (
+from tabletennis.base.files import (
     LOCK_NAME,
     FolderLock,
     atomic_output,

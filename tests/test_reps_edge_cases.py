@@ -8,7 +8,7 @@ import pytest
 from reps.contextual import contextual_reps
 from reps.dual import return_units
 from reps.softmax import fit_weighted_logistic
-from tabletennis.errors import UsageError
+from tabletennis.base.errors import UsageError
 from tabletennis.policy.gating import reps_gating_update
 
 

@@ -129,8 +129,8 @@ def test_bad_learner_settings_exit_2_in_one_line(argv, capsys):
 
 
 def test_method_and_its_meta_parameters_come_from_the_config_fields():
-    from tabletennis.commands import train as train_command
-    from tabletennis.training import TrainingConfig
+    from tabletennis.cli import train as train_command
+    from tabletennis.learning.training import TrainingConfig
 
     parser = cli.build_parser()
     args = parser.parse_args(["train", "--out", "x", "--method", "enac", "--natural-step", "0.3"])
@@ -142,7 +142,7 @@ def test_method_and_its_meta_parameters_come_from_the_config_fields():
 
 def test_every_shared_option_reaches_the_training_config(tmp_path):
     """--physics, --full-horizon, --seed, --launcher, --library, --no-generalize are not dropped."""
-    from tabletennis.commands.train import config_from_args
+    from tabletennis.cli.train import config_from_args
 
     parser = cli.build_parser()
     argv = ["train", "--out", str(tmp_path / "run"), "--physics", "sysid", "--full-horizon"]

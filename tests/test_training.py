@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from test_evaluation import FakeBackend, FakeLibrary, FakeSource
 
+from tabletennis.learning.training import TrainingConfig, strip_timings, train
 from tabletennis.policy.gating import GatingPolicy
-from tabletennis.training import TrainingConfig, strip_timings, train
 
 
 def run(tmp_path=None, name="run", **kw):
@@ -71,7 +71,7 @@ def test_resume_after_sigkill_mid_run(tmp_path):
         import os, signal, sys
         sys.path.insert(0, {str(__import__("pathlib").Path(__file__).parent)!r})
         from test_training import run
-        import tabletennis.training as t
+        import tabletennis.learning.training as t
         real = t._write_checkpoint
         def write(out, config, state, inputs):
             real(out, config, state, inputs)

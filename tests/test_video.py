@@ -37,9 +37,9 @@ def test_frames_are_real_time():
 
 @needs_gl
 def test_video_of_an_episode_decodes_back(tmp_path):
-    from tabletennis.episodes import video_episodes
     from tabletennis.policy.gating import initial_policy
     from tabletennis.primitives.library import default_library
+    from tabletennis.runs.episodes import video_episodes
     from tabletennis.stimulus.source import BallSource
 
     library = default_library()

@@ -29,7 +29,7 @@
   touches of anything but the blade's face are ROBOT_TOUCH (tabletennis/physics/outcomes.py).
 
   Actuators: position servos with gravity compensation (body gravcomp), stiff enough to track a
-  striking movement (tabletennis.episodes adds velocity and inertia feed-forward to the targets);
+  striking movement (tabletennis.runs.episodes adds velocity and inertia feed-forward to the targets);
   force limits of the order of a WAM's peak joint torques.
 -->
 <mujoco model="arm">

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from tabletennis.io.files import atomic_output
+from tabletennis.base.files import atomic_output
 
 #: The paper's table-tennis success rates (Peters et al. 2010): poor start, its plateau, best.
 PAPER_RATES = {"paper start 24%": 0.24, "paper plateau 39%": 0.39, "paper best 59%": 0.59}

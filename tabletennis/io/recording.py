@@ -26,7 +26,8 @@ row carries its own ``sim_time`` and ``episode``; the gating bars take one call 
 bar chart row being one tensor), never a ``log`` call per frame. Body poses are recovered from
 the kept physics states with ``mj_setState`` + ``mj_kinematics`` per kept frame.
 
-:func:`record_episodes` simulates (``tabletennis.episodes`` + ``tabletennis.physics.simulator``) and
+:func:`record_episodes` simulates (``tabletennis.runs.episodes`` +
+``tabletennis.physics.simulator``) and
 writes; :func:`write_recording` writes states simulated elsewhere; :func:`summarize_recording`,
 :func:`read_episode_paths` and :func:`read_events` read a file back (``rerun.chunk.RrdReader``);
 :func:`open_in_viewer` starts the Rerun viewer where there is a display.
@@ -50,11 +51,11 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from tabletennis.defaults import DEFAULT_STATE_STRIDE as DEFAULT_STATE_STRIDE  # re-exported
-from tabletennis.defaults import GRPC_PORT as GRPC_PORT  # re-exported: stated there
-from tabletennis.defaults import WEB_VIEWER_PORT as WEB_VIEWER_PORT
-from tabletennis.errors import UsageError
-from tabletennis.io.files import atomic_output, incomplete_write_error
+from tabletennis.base.defaults import DEFAULT_STATE_STRIDE as DEFAULT_STATE_STRIDE  # re-exported
+from tabletennis.base.defaults import GRPC_PORT as GRPC_PORT  # re-exported: stated there
+from tabletennis.base.defaults import WEB_VIEWER_PORT as WEB_VIEWER_PORT
+from tabletennis.base.errors import UsageError
+from tabletennis.base.files import atomic_output, incomplete_write_error
 from tabletennis.physics.constants import BALL_RADIUS, TABLE_HEIGHT, TABLE_LENGTH, TABLE_WIDTH
 from tabletennis.physics.outcomes import Outcome
 from tabletennis.physics.scene import ball_state_indices

@@ -4,7 +4,7 @@
 video, or an environment's ``render()``); ``render_scene`` is one picture of a serve in flight;
 ``write_episode_video`` turns recorded physics states into an MP4 at real-time speed with each
 episode's outcome written on its frames (encoded by imageio's ffmpeg plugin, the optional
-``[video]`` extra, written atomically through ``tabletennis.io.files.atomic_output``).
+``[video]`` extra, written atomically through ``tabletennis.base.files.atomic_output``).
 
 The backend is the one ``MUJOCO_GL`` names (default ``egl``; ``osmesa`` needs the system's
 libOSMesa). EGL needs ``libEGL.so.1`` and a driver: on Debian ``libegl1`` with Mesa's
@@ -22,7 +22,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from tabletennis.io.files import atomic_output
+from tabletennis.base.files import atomic_output
 from tabletennis.physics import scene
 from tabletennis.physics.balls import initial_ball_states
 from tabletennis.physics.constants import TIMESTEP

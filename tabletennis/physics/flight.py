@@ -9,12 +9,11 @@ physics profile gives the ones of its MuJoCo ball (``PhysicsProfile.flight``).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from tabletennis.physics.paddle_contact import PaddleResponse
+from tabletennis.physics.paddle_response import PaddleResponse
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 

@@ -39,7 +39,7 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from tabletennis.errors import UsageError
+from tabletennis.base.errors import UsageError
 from tabletennis.physics.constants import (
     AIR_DENSITY,
     AIR_VISCOSITY,

@@ -1,7 +1,7 @@
 """Stimulus features φ(s) for the gating network: normalised RBFs of the hitting-plane state.
 
 The stimulus of an episode is the ball's predicted crossing of the virtual hitting plane
-(``tabletennis.physics.balls.Stimulus``: position, velocity, time, valid). Its lateral position
+(``tabletennis.stimulus.types.Stimulus``: position, velocity, time, valid). Its lateral position
 y, height z and velocity are normalised to the hitting region (``constants.HITTING_REGION_*``), and
 the feature vector is
 
@@ -22,10 +22,10 @@ from typing import Any
 
 import numpy as np
 
-from tabletennis.errors import UsageError
-from tabletennis.io.schema import require_array, require_number
-from tabletennis.physics.balls import Stimulus
+from tabletennis.base.errors import UsageError
+from tabletennis.base.schema import require_array, require_number
 from tabletennis.physics.constants import HITTING_REGION_Y, HITTING_REGION_Z
+from tabletennis.stimulus.types import Stimulus
 
 #: Columns of φ holding the affine terms (y_n, z_n, vx_n, vy_n, vz_n): REPS's baseline features.
 AFFINE_COLUMNS = slice(1, 6)

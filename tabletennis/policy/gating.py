@@ -38,13 +38,13 @@ from reps.softmax import (
     mean_kl,
     sample_categorical,
 )
-from tabletennis.defaults import DEFAULT_TEMPERATURE as DEFAULT_TEMPERATURE  # re-exported
-from tabletennis.errors import UsageError
-from tabletennis.io.files import atomic_write_text
-from tabletennis.io.schema import parse_json, require_array, require_mapping
-from tabletennis.physics.balls import Stimulus
+from tabletennis.base.defaults import DEFAULT_TEMPERATURE as DEFAULT_TEMPERATURE  # re-exported
+from tabletennis.base.errors import UsageError
+from tabletennis.base.files import atomic_write_text
+from tabletennis.base.schema import parse_json, require_array, require_mapping
 from tabletennis.physics.constants import HITTING_PLANE_X
 from tabletennis.policy.features import AFFINE_COLUMNS, StimulusFeatures
+from tabletennis.stimulus.types import Stimulus
 
 POLICY_FORMAT = "tabletennis-gating-policy"
 POLICY_VERSION = 1

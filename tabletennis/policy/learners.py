@@ -49,12 +49,14 @@ from reps.policy_gradient import (
     reinforce_gradient,
 )
 from reps.softmax import log_softmax, mean_entropy, mean_kl, sample_categorical
-from tabletennis.defaults import METHODS as METHODS  # re-exported: stated in tabletennis.defaults
-from tabletennis.defaults import TUNED_PATH as TUNED_PATH
-from tabletennis.defaults import tuned_default as tuned_default
-from tabletennis.errors import UsageError
-from tabletennis.physics.balls import Stimulus
+from tabletennis.base.defaults import (
+    METHODS as METHODS,  # re-exported: stated in tabletennis.base.defaults
+)
+from tabletennis.base.defaults import TUNED_PATH as TUNED_PATH
+from tabletennis.base.defaults import tuned_default as tuned_default
+from tabletennis.base.errors import UsageError
 from tabletennis.policy.gating import GatingPolicy, reps_gating_update
+from tabletennis.stimulus.types import Stimulus
 
 State = dict[str, np.ndarray]
 
@@ -138,7 +140,7 @@ def bonus_logits(
 class BonusGating:
     """A gating with an exploration bonus: π(i | s) = softmax(W φ(s) + c √(φᵀ Σ_i φ)).
 
-    It offers what ``tabletennis.evaluation.play_policy`` asks of a gating (``phi``,
+    It offers what ``tabletennis.runs.evaluation.play_policy`` asks of a gating (``phi``,
     ``log_probabilities``, ``sample``, ``greedy``), with exact probabilities.
 
     Attributes:

@@ -23,9 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-from tabletennis.errors import UsageError
-from tabletennis.io.files import atomic_write_text
-from tabletennis.io.schema import parse_json, require_array, require_list, require_number
+from tabletennis.base.errors import UsageError
+from tabletennis.base.files import atomic_write_text
+from tabletennis.base.schema import parse_json, require_array, require_list, require_number
 from tabletennis.physics.arm import HOME_QPOS, JOINT_LIMITS, VELOCITY_LIMITS
 from tabletennis.physics.constants import BALL_RADIUS, HITTING_PLANE_X, TIMESTEP
 from tabletennis.physics.flight import AimingModel

@@ -26,7 +26,7 @@ from tabletennis.physics.arm import (
     arm_model,
     clearance,
 )
-from tabletennis.physics.balls import FLIGHT_STRIDE, Stimulus, world_spin
+from tabletennis.physics.balls import FLIGHT_STRIDE, world_spin
 from tabletennis.physics.constants import EPISODE_HORIZON, HITTING_PLANE_X, TIMESTEP
 from tabletennis.physics.flight import AimingModel
 from tabletennis.physics.paddle_contact import aiming_model
@@ -34,6 +34,7 @@ from tabletennis.primitives.aiming import aim_return, default_target
 from tabletennis.primitives.dmp import StrikingDMP, derivative, polyval
 from tabletennis.primitives.kinematics import joint_velocity, mass_matrices, refine_ik
 from tabletennis.primitives.library import CONTACT_OFFSET, JOINT_MARGIN, PrimitiveLibrary
+from tabletennis.stimulus.types import Stimulus
 
 #: Half-widths (m) in y and z of the box around a primitive's hitting point within which
 #: generalisation moves its hitting point: the library grid spacing is 0.2 m by 0.1-0.14 m, so

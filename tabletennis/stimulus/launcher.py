@@ -24,13 +24,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from tabletennis.errors import UsageError
-from tabletennis.physics.balls import BallStates, IncomingBalls
+from tabletennis.base.errors import UsageError
+from tabletennis.physics.balls import BallStates
 from tabletennis.physics.constants import BALL_RADIUS, HITTING_PLANE_X, TABLE_HEIGHT
 from tabletennis.physics.flight import FlightModel, outgoing_velocity
 from tabletennis.physics.profiles import DEFAULT_PROFILE
 from tabletennis.stimulus.prediction import predict_hitting_plane
 from tabletennis.stimulus.rally import rally_pool, resolve_source
+from tabletennis.stimulus.types import IncomingBalls
 
 
 @dataclasses.dataclass(frozen=True)

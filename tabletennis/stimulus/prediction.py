@@ -14,17 +14,12 @@ import numpy as np
 from mujoco import rollout
 
 from tabletennis.physics import scene
-from tabletennis.physics.balls import (
-    FLIGHT_STRIDE,
-    BallFlight,
-    BallStates,
-    Stimulus,
-    initial_ball_states,
-)
+from tabletennis.physics.balls import FLIGHT_STRIDE, BallFlight, BallStates, initial_ball_states
 from tabletennis.physics.constants import HITTING_PLANE_X, MAX_ARRIVAL_TIME, TIMESTEP
 from tabletennis.physics.outcomes import SensorLayout
 from tabletennis.physics.profiles import DEFAULT_PROFILE, get_profile
 from tabletennis.physics.runtime import capture_mujoco_warnings, default_threads
+from tabletennis.stimulus.types import Stimulus
 
 #: Length of the ball-only prediction (s): long enough for every accepted arrival.
 PREDICTION_HORIZON = MAX_ARRIVAL_TIME + 0.05

@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from tabletennis.errors import UsageError, warn
-from tabletennis.io.files import atomic_write_bytes
-from tabletennis.io.schema import is_json_number, parse_json
+from tabletennis.base.errors import UsageError, warn
+from tabletennis.base.files import atomic_write_bytes
+from tabletennis.base.schema import is_json_number, parse_json
 from tabletennis.physics import scene
 from tabletennis.physics.balls import BallStates
 from tabletennis.physics.constants import MAX_ARRIVAL_TIME, TABLE_HEIGHT

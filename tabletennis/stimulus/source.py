@@ -12,12 +12,13 @@ from pathlib import Path
 
 import numpy as np
 
-from tabletennis.errors import UsageError, warn
-from tabletennis.physics.balls import BallStates, IncomingBalls
+from tabletennis.base.errors import UsageError, warn
+from tabletennis.physics.balls import BallStates
 from tabletennis.physics.profiles import DEFAULT_PROFILE, PROFILES
 from tabletennis.stimulus.launcher import PRESETS, launch
 from tabletennis.stimulus.prediction import predict_hitting_plane
 from tabletennis.stimulus.rally import load_ball_states
+from tabletennis.stimulus.types import IncomingBalls
 
 
 @functools.lru_cache(maxsize=4)

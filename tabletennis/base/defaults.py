@@ -1,9 +1,9 @@
 """Defaults shared by the library and the command line, in a module of the standard library only.
 
 The command line builds its parser (``--help`` included) from these values and from the config
-dataclasses' fields (``tabletennis.training_config``) without importing the simulator, so each
+dataclasses' fields (``tabletennis.learning.config``) without importing the simulator, so each
 default is stated once, here, and the modules that use it (``tabletennis.policy.gating``,
-``tabletennis.policy.learners``, ``tabletennis.evaluation``, ``tabletennis.io.recording``)
+``tabletennis.policy.learners``, ``tabletennis.runs.evaluation``, ``tabletennis.io.recording``)
 import it from here and re-export it under its old name.
 """
 
@@ -19,7 +19,7 @@ DEFAULT_BATCH_SIZE = 250
 #: The learners ``tabletennis train --method`` offers (``tabletennis.policy.learners``).
 METHODS = ("reps", "reinforce", "enac", "thompson", "linucb")
 #: The tuning record whose chosen values are the learners' meta-parameter defaults.
-TUNED_PATH = Path(__file__).parent / "policy" / "tuned_learners.json"
+TUNED_PATH = Path(__file__).parents[1] / "policy" / "tuned_learners.json"
 #: Physics steps per kept frame in a recording (5 ms at the 1 ms timestep: 200 frames a second).
 DEFAULT_STATE_STRIDE = 5
 #: Ports of ``rerun --serve-web``: the web viewer (HTTP) and the gRPC proxy that holds the data.

@@ -4,7 +4,7 @@ A hand-edited file must fail with one line naming the file and the field at faul
 traceback deep in NumPy: ``parse_json`` turns nesting too deep to parse into a usage error (no
 ``RecursionError``; fields are then checked level by level to the depth they must have), and the
 ``require_*`` helpers check one field's type, shape and finiteness (JSON numbers only: a string
-``"1.0"`` or ``true`` is not a number). Every failure is a ``tabletennis.errors.UsageError``.
+``"1.0"`` or ``true`` is not a number). Every failure is a ``tabletennis.base.errors.UsageError``.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from tabletennis.errors import UsageError
+from tabletennis.base.errors import UsageError
 
 
 def parse_json(text: str, source: str) -> Any:

@@ -24,7 +24,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-from tabletennis.errors import UsageError
+from tabletennis.base.errors import UsageError
 
 #: Permissions of every written file (readable by everyone, as ``open`` would make it).
 FILE_MODE = 0o644

@@ -13,7 +13,7 @@ Importing this module registers three ids (``gymnasium.make`` / ``gymnasium.make
     else 0, and every step ends the episode (``terminated=True``); ``info`` then has the
     ``outcome`` name, its ``label`` value, the ``landing_point`` (NaN without a legal landing),
     the ``hit_time`` and the ``primitive`` name. The ball is simulated by the batched simulator
-    through ``tabletennis.episodes.simulate_episodes`` (the same stroke generalisation and
+    through ``tabletennis.runs.episodes.simulate_episodes`` (the same stroke generalisation and
     outcome rules as ``tabletennis evaluate``). Keyword options: ``launcher`` (a preset of
     ``tabletennis.stimulus.launcher.PRESETS``), ``balls_file`` (ball states used in file order;
     ``reset(seed=…)`` restarts at its first row), ``library`` (a primitive-library file or
@@ -25,7 +25,8 @@ Importing this module registers three ids (``gymnasium.make`` / ``gymnasium.make
 
 ``tabletennis/Strike-v0`` (``StrikeEnv``)
     Step-level control of the arm for users who learn strokes rather than select them: the
-    dm_control environment of ``tabletennis.env`` behind the Gymnasium API. An action is the 7
+    dm_control environment of ``tabletennis.envs.control`` behind the Gymnasium API. An action is
+    the 7
     joint position targets (rad, within the position actuators' control ranges) held for one
     control period of ``CONTROL_TIMESTEP`` = 10 ms (100 Hz; 10 physics steps of 1 ms). The
     observation is a ``Dict`` of the joint positions and velocities and the ball's position and
@@ -50,18 +51,19 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from tabletennis.backends import LocalBackend
-from tabletennis.env import CONTROL_TIMESTEP, make_environment
-from tabletennis.episodes import simulate_episodes
-from tabletennis.evaluation import DEFAULT_BATCH_SIZE
+from tabletennis.envs.control import CONTROL_TIMESTEP, make_environment
 from tabletennis.io.rendering import VIDEO_FPS, OffscreenRenderer, annotate
-from tabletennis.physics.balls import IncomingBalls, initial_ball_states
+from tabletennis.physics.balls import initial_ball_states
 from tabletennis.physics.constants import EPISODE_HORIZON
 from tabletennis.physics.outcomes import Outcome
 from tabletennis.physics.simulator import SimulationResult
 from tabletennis.policy.features import StimulusFeatures
 from tabletennis.primitives.library import PrimitiveLibrary, default_library, load_library
+from tabletennis.runs.backends import LocalBackend
+from tabletennis.runs.episodes import simulate_episodes
+from tabletennis.runs.evaluation import DEFAULT_BATCH_SIZE
 from tabletennis.stimulus.source import BallSource
+from tabletennis.stimulus.types import IncomingBalls
 
 SELECTION_ID = "tabletennis/PrimitiveSelection-v0"
 STRIKE_ID = "tabletennis/Strike-v0"
@@ -466,10 +468,10 @@ def register_environments() -> None:
     """Register the ids with Gymnasium (done on import; registering twice is a no-op)."""
     entries = {
         SELECTION_ID: dict(
-            entry_point="tabletennis.gym:PrimitiveSelectionEnv",
-            vector_entry_point="tabletennis.gym:PrimitiveSelectionVectorEnv",
+            entry_point="tabletennis.envs.gym:PrimitiveSelectionEnv",
+            vector_entry_point="tabletennis.envs.gym:PrimitiveSelectionVectorEnv",
         ),
-        STRIKE_ID: dict(entry_point="tabletennis.gym:StrikeEnv"),
+        STRIKE_ID: dict(entry_point="tabletennis.envs.gym:StrikeEnv"),
     }
     for env_id, kwargs in entries.items():
         if env_id not in gymnasium.registry:

@@ -4,7 +4,7 @@ Evaluation, the oracle and training draw every random number in the calling proc
 a run with seed s from ``numpy.random.default_rng([s, ..., b])``) and hand the backend finished
 ``EpisodeBatch`` jobs. ``RayBackend.play_batches`` sends each batch (or, with ``task_episodes``,
 each slice of a batch) as one Ray task to a worker process, which plays it with
-``tabletennis.episodes.play_episodes`` on its own ``BatchSimulator`` (built once per worker and
+``tabletennis.runs.episodes.play_episodes`` on its own ``BatchSimulator`` (built once per worker and
 reused), and returns the outcomes in batch order. A worker only simulates, so the results are
 the local backend's, bit for bit, whatever the number of workers or nodes
 (tests/test_ray_backend.py checks it).
@@ -13,7 +13,7 @@ Ray is an optional extra (``pip install '.[ray]'``) and is imported only when a 
 connects. Without an address it starts a private local instance; with one (``HOST:PORT`` of a
 head started by ``ray start --head``, ``ray://HOST:PORT`` for Ray Client, or ``auto``) it joins
 that cluster. Every node needs this package installed (the workers import
-``tabletennis.ray_backend``), or a ``runtime_env`` that ships it; see docs/performance.md.
+``tabletennis.runs.ray_backend``), or a ``runtime_env`` that ships it; see docs/performance.md.
 """
 
 from __future__ import annotations
@@ -24,14 +24,14 @@ import socket
 from collections.abc import Sequence
 from typing import Any
 
-from tabletennis.backends import (
+from tabletennis.runs.backends import (
     EpisodeBatch,
     PartTracker,
     Progress,
     batch_parts,
     play_batch,
 )
-from tabletennis.errors import UsageError
+from tabletennis.base.errors import UsageError
 from tabletennis.physics.outcomes import EpisodeOutcomes
 from tabletennis.primitives.library import PrimitiveLibrary
 

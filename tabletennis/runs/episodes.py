@@ -17,10 +17,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from reps.softmax import sample_categorical
-from tabletennis.defaults import DEFAULT_STATE_STRIDE
-from tabletennis.errors import UsageError
+from tabletennis.base.defaults import DEFAULT_STATE_STRIDE
+from tabletennis.base.errors import UsageError
 from tabletennis.physics.arm import obstacle_boxes
-from tabletennis.physics.balls import BallStates, Stimulus
+from tabletennis.physics.balls import BallStates
+from tabletennis.stimulus.types import Stimulus
 from tabletennis.physics.constants import TIMESTEP
 from tabletennis.physics.flight import AimingModel
 from tabletennis.physics.outcomes import EpisodeOutcomes, Outcome

@@ -12,7 +12,7 @@ how it split the work.
 - ``ProcessBackend`` plays them in worker processes on this machine, one single-threaded
   simulator each, splitting a batch between the workers when there are fewer batches than
   workers: all of the pipeline after the draw runs on every core.
-- ``tabletennis.ray_backend.RayBackend`` sends them to a Ray cluster.
+- ``tabletennis.runs.ray_backend.RayBackend`` sends them to a Ray cluster.
 """
 
 from __future__ import annotations
@@ -26,8 +26,9 @@ from typing import Protocol
 
 import numpy as np
 
-from tabletennis.episodes import play_episodes
-from tabletennis.physics.balls import BallStates, Stimulus
+from tabletennis.runs.episodes import play_episodes
+from tabletennis.physics.balls import BallStates
+from tabletennis.stimulus.types import Stimulus
 from tabletennis.physics.outcomes import EpisodeOutcomes
 from tabletennis.physics.profiles import DEFAULT_PROFILE
 from tabletennis.physics.runtime import default_threads
@@ -102,7 +103,7 @@ class LocalBackend:
         full_horizon: bool = False,
         progress: Progress | None = None,
     ) -> list[EpisodeOutcomes]:
-        """Simulate the batches one after another with ``tabletennis.episodes.play_episodes``."""
+        """Simulate the batches one after another with ``tabletennis.runs.episodes.play_episodes``."""
         results = []
         for done, batch in enumerate(batches, start=1):
             results.append(

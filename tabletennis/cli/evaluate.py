@@ -10,7 +10,9 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
-from tabletennis.commands._common import (
+from tabletennis.base.defaults import DEFAULT_BATCH_SIZE, DEFAULT_TEMPERATURE
+from tabletennis.base.errors import UsageError
+from tabletennis.cli.common import (
     LazyBar,
     add_backend_arguments,
     add_ball_source_arguments,
@@ -24,8 +26,6 @@ from tabletennis.commands._common import (
     print_json,
     progress_bar,
 )
-from tabletennis.defaults import DEFAULT_BATCH_SIZE, DEFAULT_TEMPERATURE
-from tabletennis.errors import UsageError
 
 if TYPE_CHECKING:
     from tabletennis.policy.gating import GatingPolicy
@@ -82,8 +82,8 @@ def run(args: argparse.Namespace) -> int:
     """Evaluate and print the result."""
     import numpy as np
 
-    from tabletennis.evaluation import evaluate
     from tabletennis.policy.gating import GatingPolicy
+    from tabletennis.runs.evaluation import evaluate
 
     saved = GatingPolicy.load(args.policy) if args.policy is not None else None
     library = library_from_args(args)

@@ -15,9 +15,9 @@ import os
 import sys
 from pathlib import Path
 
-from tabletennis.commands._common import check_output_file, output_path, positive_int, print_json
-from tabletennis.defaults import GRPC_PORT, WEB_VIEWER_PORT
-from tabletennis.errors import UsageError
+from tabletennis.base.defaults import GRPC_PORT, WEB_VIEWER_PORT
+from tabletennis.base.errors import UsageError
+from tabletennis.cli.common import check_output_file, output_path, positive_int, print_json
 
 NAME = "replay"
 HELP = "open a recording in the Rerun viewer, or print what it holds (episodes, outcomes)"

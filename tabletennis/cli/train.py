@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 
-from tabletennis.commands._common import (
+from tabletennis.cli.common import (
     LazyBar,
     add_backend_arguments,
     add_ball_source_arguments,
@@ -23,7 +23,7 @@ from tabletennis.commands._common import (
     print_json,
     progress_bar,
 )
-from tabletennis.training_config import TrainingConfig
+from tabletennis.learning.config import TrainingConfig
 
 NAME = "train"
 HELP = "train the gating network (--method reps, reinforce, enac, thompson, linucb; --resume)"
@@ -74,7 +74,7 @@ def given_options(args: argparse.Namespace) -> dict:
 def config_from_args(args: argparse.Namespace) -> TrainingConfig:
     """The ``TrainingConfig`` of the parsed arguments (with ``--resume``: the run's own)."""
     if args.resume:
-        from tabletennis.training import resume_config
+        from tabletennis.learning.training import resume_config
 
         return resume_config(args.out, given_options(args))
     return TrainingConfig(**given_options(args), out=str(args.out))
@@ -82,7 +82,7 @@ def config_from_args(args: argparse.Namespace) -> TrainingConfig:
 
 def run(args: argparse.Namespace) -> int:
     """Train and print a summary."""
-    from tabletennis.training import train
+    from tabletennis.learning.training import train
 
     config = config_from_args(args)
     backend = backend_from_args(args)  # Ray connects on the first batch, after the checks

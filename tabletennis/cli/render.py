@@ -14,7 +14,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from tabletennis.commands._common import (
+from tabletennis.base.errors import UsageError
+from tabletennis.cli.common import (
     bounded_float,
     bounded_int,
     check_output_file,
@@ -23,7 +24,6 @@ from tabletennis.commands._common import (
     positive_int,
     print_json,
 )
-from tabletennis.errors import UsageError
 
 NAME = "render"
 HELP = "render a picture (PNG) or a real-time video (MP4) of the scene, headless"
@@ -64,10 +64,10 @@ MAX_TIME = 10.0
 def _video(args: argparse.Namespace, size: tuple[int, int]) -> dict:
     import numpy as np
 
-    from tabletennis.episodes import video_episodes
     from tabletennis.physics.outcomes import Outcome
     from tabletennis.policy.gating import initial_policy
     from tabletennis.primitives.library import default_library
+    from tabletennis.runs.episodes import video_episodes
     from tabletennis.stimulus.source import BallSource
 
     library = default_library()

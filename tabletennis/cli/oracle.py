@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import argparse
 
-from tabletennis.commands._common import (
+from tabletennis.cli.common import (
     add_backend_arguments,
     add_ball_source_arguments,
     add_library_arguments,
@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the oracle and print the result."""
     import numpy as np
 
-    from tabletennis.oracle import oracle
+    from tabletennis.runs.oracle import oracle
 
     library = library_from_args(args)
     source = ball_source_from_args(args)

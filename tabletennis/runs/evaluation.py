@@ -4,7 +4,7 @@ Episodes are grouped into batches of ``batch_size``; batch b of an evaluation wi
 its serves and its primitive choices from ``numpy.random.default_rng([s, b])`` (training uses
 ``[s, iteration, b]``), so the result does not depend on the backend, its threads or chunking.
 ``play_policy`` is the one place where a policy meets the simulator; ``evaluate`` and
-``tabletennis.training`` both use it.
+``tabletennis.learning.training`` both use it.
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from tabletennis.backends import Backend, EpisodeBatch, LocalBackend
-from tabletennis.defaults import DEFAULT_BATCH_SIZE as DEFAULT_BATCH_SIZE  # re-exported
-from tabletennis.errors import UsageError
+from tabletennis.runs.backends import Backend, EpisodeBatch, LocalBackend
+from tabletennis.base.defaults import DEFAULT_BATCH_SIZE as DEFAULT_BATCH_SIZE  # re-exported
+from tabletennis.base.errors import UsageError
 from tabletennis.physics.outcomes import EpisodeOutcomes
 from tabletennis.policy.gating import GatingPolicy
 from tabletennis.primitives.library import PrimitiveLibrary, default_library

@@ -1,7 +1,7 @@
-"""The ``tabletennis`` command line: a thin dispatcher over ``tabletennis.commands``.
+"""The ``tabletennis`` command line: a thin dispatcher over ``tabletennis.cli``.
 
 Every sub-command has ``--help``, ``--seed`` and ``--json``. Bad input (a
-``tabletennis.errors.UsageError``, or a file the system cannot open) is reported as one line on
+``tabletennis.base.errors.UsageError``, or a file the system cannot open) is reported as one line on
 stderr with exit code 2. Anything else is a bug: it exits with code 1 and its traceback on
 stderr (never disguised as a usage error).
 
@@ -19,9 +19,9 @@ import sys
 import traceback
 from collections.abc import Sequence
 
-from tabletennis.commands import evaluate, library, oracle, record, render, replay, train
-from tabletennis.commands._common import non_negative_int
-from tabletennis.errors import WARNINGS_LOGGER, StdoutError, UsageError
+from tabletennis.base.errors import WARNINGS_LOGGER, StdoutError, UsageError
+from tabletennis.cli import evaluate, library, oracle, record, render, replay, train
+from tabletennis.cli.common import non_negative_int
 
 #: The sub-command modules, in the order ``--help`` lists them.
 COMMANDS = (library, oracle, evaluate, train, record, replay, render)
@@ -111,7 +111,7 @@ def _silence_stdout() -> None:
 
 
 def _show_warnings() -> None:
-    """Print ``tabletennis.errors.warn`` messages as one line each on stderr."""
+    """Print ``tabletennis.base.errors.warn`` messages as one line each on stderr."""
     logger = logging.getLogger(WARNINGS_LOGGER)
     if not logger.handlers:
         handler = logging.StreamHandler()  # sys.stderr at the time of each message
@@ -162,7 +162,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if isinstance(sys.stdout, _GuardedStdout):
             sys.stdout = real_stdout
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -2,7 +2,7 @@
 
 A config field that the command line offers carries ``metadata=option(help, ...)``; the CLI
 builds its ``--flag`` from the field (name, type, default, help) with
-``tabletennis.commands._common.add_config_arguments`` and reads it back with
+``tabletennis.cli.common.add_config_arguments`` and reads it back with
 ``config_kwargs``, so a default or a help text is written once, on the field.
 """
 

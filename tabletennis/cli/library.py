@@ -13,14 +13,14 @@ import argparse
 import logging
 from pathlib import Path
 
-from tabletennis.commands._common import (
+from tabletennis.base.errors import UsageError
+from tabletennis.cli.common import (
     add_physics_argument,
     check_output_file,
     output_path,
     print_json,
     progress_bar,
 )
-from tabletennis.errors import UsageError
 
 NAME = "library"
 HELP = "build (--out FILE), inspect and save the library of striking primitives"

@@ -22,7 +22,7 @@ run (timings aside). ``checkpoint.json`` is written once before the first iterat
 folder with a run in it is always recognisable; it holds the run's options (``resume_config``
 rebuilds the configuration from it) and the sha256 of its input files (balls, library, initial
 policy), which a resume checks. While a run writes its folder it holds the folder's lock
-(``tabletennis.io.files.FolderLock``): a second writer is refused.
+(``tabletennis.base.files.FolderLock``): a second writer is refused.
 """
 
 from __future__ import annotations
@@ -38,33 +38,33 @@ from typing import Any
 import numpy as np
 
 from reps.softmax import log_softmax
-from tabletennis.backends import Backend
-from tabletennis.episodes import record_episodes
-from tabletennis.errors import UsageError
-from tabletennis.evaluation import play_policy, wilson_interval
-from tabletennis.io.files import (
+from tabletennis.base.errors import UsageError
+from tabletennis.base.files import (
     FolderLock,
     atomic_write_text,
     check_writable_folder,
     remove_stale_temporaries,
 )
-from tabletennis.io.plots import learning_curve
-from tabletennis.io.schema import (
+from tabletennis.base.schema import (
     parse_json,
     require_array,
     require_list,
     require_mapping,
     require_number,
 )
+from tabletennis.io.plots import learning_curve
+from tabletennis.learning.config import (  # re-exported: TrainingConfig lives there
+    LEARNER_FIELDS as LEARNER_FIELDS,
+)
+from tabletennis.learning.config import RESUMABLE_CHANGES, TrainingConfig
 from tabletennis.physics.profiles import LEGACY_PROFILE
 from tabletennis.policy.gating import GatingPolicy, initial_policy
 from tabletennis.policy.learners import Batch, state_from_json, state_to_json
 from tabletennis.primitives.library import PrimitiveLibrary, default_library, load_library
+from tabletennis.runs.backends import Backend
+from tabletennis.runs.episodes import record_episodes
+from tabletennis.runs.evaluation import play_policy, wilson_interval
 from tabletennis.stimulus.source import BallSource
-from tabletennis.training_config import (  # re-exported: TrainingConfig lives there
-    LEARNER_FIELDS as LEARNER_FIELDS,
-)
-from tabletennis.training_config import RESUMABLE_CHANGES, TrainingConfig
 
 CHECKPOINT_VERSION = 1
 #: Importance weights of re-used samples are truncated at this multiple of their mean.

@@ -13,7 +13,9 @@ import argparse
 import time
 from typing import TYPE_CHECKING
 
-from tabletennis.commands._common import (
+from tabletennis.base.defaults import DEFAULT_BATCH_SIZE
+from tabletennis.base.errors import UsageError
+from tabletennis.cli.common import (
     add_ball_source_arguments,
     add_library_arguments,
     add_policy_arguments,
@@ -28,10 +30,8 @@ from tabletennis.commands._common import (
     print_json,
     progress_bar,
 )
-from tabletennis.commands.evaluate import load_policy
-from tabletennis.commands.replay import format_summary
-from tabletennis.defaults import DEFAULT_BATCH_SIZE
-from tabletennis.errors import UsageError
+from tabletennis.cli.evaluate import load_policy
+from tabletennis.cli.replay import format_summary
 from tabletennis.physics.constants import EPISODE_STEPS
 
 if TYPE_CHECKING:
@@ -100,8 +100,8 @@ def _select_from_evaluation(args, library, policy, source, backend):
     """Balls and primitives of the first failures of an evaluation with the same seed."""
     import numpy as np
 
-    from tabletennis.evaluation import play_policy
-    from tabletennis.physics.balls import IncomingBalls
+    from tabletennis.runs.evaluation import play_policy
+    from tabletennis.stimulus.types import IncomingBalls
 
     bar = progress_bar(args.first_failures, "evaluating", disable=args.json)
     try:
@@ -166,10 +166,10 @@ def run(args: argparse.Namespace) -> int:
     """Simulate, record and summarise; exit code 0."""
     import numpy as np
 
-    from tabletennis.backends import LocalBackend
-    from tabletennis.episodes import record_episodes
     from tabletennis.io import recording
     from tabletennis.io.episode_plot import save_episode_figure
+    from tabletennis.runs.backends import LocalBackend
+    from tabletennis.runs.episodes import record_episodes
 
     check_output_file(args.out)
     if args.png is not None:

@@ -11,8 +11,9 @@ import time
 
 import numpy as np
 
-from tabletennis.backends import Backend, LocalBackend, Progress, play_split
-from tabletennis.physics.balls import BallStates, Stimulus
+from tabletennis.runs.backends import Backend, LocalBackend, Progress, play_split
+from tabletennis.physics.balls import BallStates
+from tabletennis.stimulus.types import Stimulus
 from tabletennis.physics.outcomes import Outcome
 from tabletennis.physics.profiles import DEFAULT_PROFILE
 from tabletennis.primitives.library import PrimitiveLibrary

@@ -15,14 +15,14 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from tabletennis.config import OPTION
-from tabletennis.errors import StdoutError, UsageError
-from tabletennis.io.files import check_writable_folder
+from tabletennis.base.errors import StdoutError, UsageError
+from tabletennis.base.files import check_writable_folder
+from tabletennis.base.options import OPTION
 from tabletennis.physics.profiles import DEFAULT_PROFILE, PROFILES
 
 if TYPE_CHECKING:
-    from tabletennis.backends import Backend
     from tabletennis.primitives.library import PrimitiveLibrary
+    from tabletennis.runs.backends import Backend
     from tabletennis.stimulus.source import BallSource
 
 
@@ -138,7 +138,7 @@ def add_config_arguments(parser: argparse.ArgumentParser, config: type) -> None:
     """Add a ``--flag`` for every field of the dataclass ``config`` that declares an option.
 
     The flag is the field's name with dashes; its default, type and help come from the field
-    (``tabletennis.config.option``), so they are stated once. Booleans become switches. An
+    (``tabletennis.base.options.option``), so they are stated once. Booleans become switches. An
     option not given parses as None (the help still names the field's default), so
     ``config_kwargs`` can tell the options given explicitly from the defaults.
     """
@@ -442,13 +442,13 @@ def backend_from_args(args: argparse.Namespace) -> Backend:
     if workers is not None and backend != "processes":
         raise UsageError("--workers needs --backend processes")
     if backend == "local":
-        from tabletennis.backends import LocalBackend
+        from tabletennis.runs.backends import LocalBackend
 
         return LocalBackend(threads)
     if backend == "processes":
-        from tabletennis.backends import ProcessBackend
+        from tabletennis.runs.backends import ProcessBackend
 
         return ProcessBackend(workers, threads_per_worker=threads or 1)
-    from tabletennis.ray_backend import RayBackend
+    from tabletennis.runs.ray_backend import RayBackend
 
     return RayBackend(address, threads_per_task=threads or 1)

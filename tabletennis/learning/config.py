@@ -1,10 +1,10 @@
 """The configuration of a training run, ``TrainingConfig``: light enough for the command line.
 
 The command line builds the ``train`` options from the fields of ``TrainingConfig``
-(``tabletennis.config.option``), so this module imports nothing of the simulator: its defaults
-come from ``tabletennis.defaults`` and ``tabletennis.physics.profiles``, and the learners
+(``tabletennis.base.options.option``), so this module imports nothing of the simulator: its defaults
+come from ``tabletennis.base.defaults`` and ``tabletennis.physics.profiles``, and the learners
 (``tabletennis.policy.learners``, which need NumPy's and SciPy's numerics) are imported only when
-a configuration is built (``TrainingConfig.learner``). ``tabletennis.training`` runs it and
+a configuration is built (``TrainingConfig.learner``). ``tabletennis.learning.training`` runs it and
 re-exports it.
 """
 
@@ -14,9 +14,14 @@ import math
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from tabletennis.config import option
-from tabletennis.defaults import DEFAULT_BATCH_SIZE, DEFAULT_TEMPERATURE, METHODS, tuned_default
-from tabletennis.errors import UsageError
+from tabletennis.base.defaults import (
+    DEFAULT_BATCH_SIZE,
+    DEFAULT_TEMPERATURE,
+    METHODS,
+    tuned_default,
+)
+from tabletennis.base.errors import UsageError
+from tabletennis.base.options import option
 from tabletennis.physics.profiles import DEFAULT_PROFILE, PROFILES
 
 if TYPE_CHECKING:
