@@ -4,6 +4,7 @@ import pytest
 
 from tabletennis.physics.arm import HOME_QPOS, JOINT_LIMITS, arm_model
 from tabletennis.primitives.kinematics import (
+    IKSettings,
     joint_velocity,
     paddle_jacobian,
     paddle_pose,
@@ -35,7 +36,7 @@ def test_jacobian_matches_finite_differences():
     ],
 )
 def test_ik_reaches_pose_within_limits(target, normal):
-    res = solve_ik(target, normal, restarts=10, max_iterations=400)
+    res = solve_ik(target, normal, settings=IKSettings(restarts=10, max_iterations=400))
     assert res.success
     pose = paddle_pose(res.q)
     np.testing.assert_allclose(pose.position, target, atol=1e-3)
@@ -51,12 +52,14 @@ def test_ik_reaches_pose_within_limits(target, normal):
 
 
 def test_ik_reports_unreachable_targets():
-    res = solve_ik([0.5, 0.0, 1.0], [-1, 0, 0], restarts=2)  # 1.45 m from the shoulder
+    far = [0.5, 0.0, 1.0]  # 1.45 m from the shoulder
+    res = solve_ik(far, [-1, 0, 0], settings=IKSettings(restarts=2))
     assert not res.success and res.position_error > 0.3
 
 
 def test_joint_velocity_moves_paddle_without_rotation():
-    q = solve_ik([1.55, 0.3, 1.05], [-1.0, 0.0, 0.2], restarts=5, max_iterations=400).q
+    settings = IKSettings(restarts=5, max_iterations=400)
+    q = solve_ik([1.55, 0.3, 1.05], [-1.0, 0.0, 0.2], settings=settings).q
     v = np.array([-1.2, 0.1, 0.5])
     qd = joint_velocity(q, v)
     lin, ang = paddle_velocity(q, qd)

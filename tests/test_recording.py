@@ -20,6 +20,8 @@ from tabletennis.io.recording import (
     wxyz_to_xyzw,
     xyzw_to_wxyz,
 )
+from tabletennis.runs.episodes import RecordingTarget
+from tabletennis.runs.options import EpisodeOptions
 
 # A small scene of our own: two table halves, a net, a 2-joint arm with a tilted paddle, a ball.
 XML = """
@@ -356,6 +358,7 @@ def pipeline(tmp_path_factory):
     """A small library of real primitives (IK for three hitting points), serves, a simulator."""
     pytest.importorskip("tabletennis.physics.simulator")
     from tabletennis.physics.simulator import BatchSimulator
+    from tabletennis.primitives.kinematics import IKSettings
     from tabletennis.primitives.library import PrimitiveLibrary, make_primitive
     from tabletennis.stimulus.launcher import launch_balls
 
@@ -364,7 +367,7 @@ def pipeline(tmp_path_factory):
     for i, (stroke, y, z) in enumerate(points):
         primitive = make_primitive(
             f"{stroke}_{i}", stroke, np.array([1.55, y, z]), np.array([5.0, 0.0, 0.5]), 0.55,
-            restarts=3, seed=i,
+            ik=IKSettings(restarts=3, seed=i, max_iterations=600),
         )  # fmt: skip
         assert not isinstance(primitive, str), primitive
         primitives.append(primitive)
@@ -383,12 +386,19 @@ def test_record_episodes_matches_an_independent_simulation(pipeline, tmp_path):
     library, balls, simulator, _ = pipeline
     indices = np.arange(4) % len(library)
     summary = record_episodes(
-        tmp_path / "e2e.rrd", library, balls, indices=indices, simulator=simulator, state_stride=5
+        RecordingTarget(tmp_path / "e2e.rrd"),
+        library,
+        balls,
+        indices=indices,
+        simulator=simulator,
+        options=EpisodeOptions(state_stride=5),
     )
     # The same episodes played as evaluation plays them, independently of the recording: bit for
     # bit on the full horizon (what a recording simulates), the same labels and landings within
     # 1e-9 m with the decisive simulation (the ball flies its last part in the ball-only scene).
-    played = play_episodes(library, balls, indices, simulator=simulator, full_horizon=True)
+    played = play_episodes(
+        library, balls, indices, simulator=simulator, options=EpisodeOptions(full_horizon=True)
+    )
     np.testing.assert_array_equal(summary.label_codes, played.label)
     np.testing.assert_array_equal(summary.hit_times, played.hit_time)
     np.testing.assert_array_equal(summary.landing_points, played.landing_point)

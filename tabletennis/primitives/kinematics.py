@@ -10,7 +10,7 @@ pseudo-inverse (paddle velocity given, no paddle rotation at the hit).
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
@@ -124,22 +124,47 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([y * b[2] - z * b[1], z * b[0] - x * b[2], x * b[1] - y * b[0]])
 
 
+@dataclass(frozen=True)
+class IKSettings:
+    """The damped-least-squares solver's search budget, gains and tolerances.
+
+    Attributes:
+        restarts: Extra random starts of :func:`solve_ik` if the first does not succeed.
+        seed: Seed of the random restarts.
+        max_iterations: Iterations per start.
+        damping: Damping of the least-squares steps.
+        posture_gain: Gain of the null-space pull towards the rest posture (0: none).
+        position_tolerance: Success tolerance of :func:`solve_ik` on the position (m).
+        normal_tolerance: Success tolerance of :func:`solve_ik` on the normal's angle (rad).
+        stop_position: A start stops iterating once the position error (m) is below this...
+        stop_angle: ...and the normal's angle error (rad) below this.
+    """
+
+    restarts: int = 8
+    seed: int = 0
+    max_iterations: int = 200
+    damping: float = 1e-3
+    posture_gain: float = 0.05
+    position_tolerance: float = 1e-3
+    normal_tolerance: float = 1e-2
+    stop_position: float = 1e-5
+    stop_angle: float = 1e-4
+
+
 def _ik_once(
     kin: _Kin,
     target_position: np.ndarray,
     target_normal: np.ndarray,
     q0: np.ndarray,
     rest: np.ndarray,
-    max_iterations: int,
-    damping: float,
-    posture_gain: float,
-    position_tolerance: float = 1e-5,
-    angle_tolerance: float = 1e-4,
+    settings: IKSettings,
 ) -> tuple[np.ndarray, float, float, int]:
+    """One damped-least-squares descent from ``q0``: joint angles, both errors, iterations."""
     low, high = JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1]
+    damping, posture_gain = settings.damping, settings.posture_gain
     q = np.clip(q0, low, high)
     it = 0
-    for it in range(1, max_iterations + 1):  # noqa: B007 - iteration count is reported
+    for it in range(1, settings.max_iterations + 1):  # noqa: B007 - iteration count is reported
         kin.update(q)
         pos, rot = kin.pose()
         normal = rot[:, 2]
@@ -154,7 +179,7 @@ def _ik_once(
         proj = _EYE[:3, :3] - np.outer(normal, normal)  # rotation about the normal is free
         jac = np.vstack([jp, proj @ jr])
         err = np.concatenate([e_pos, proj @ e_rot])
-        if np.linalg.norm(e_pos) < position_tolerance and np.arccos(cos) < angle_tolerance:
+        if np.linalg.norm(e_pos) < settings.stop_position and np.arccos(cos) < settings.stop_angle:
             break
         jjt = jac @ jac.T + damping * _EYE[:6, :6]
         dq = jac.T @ np.linalg.solve(jjt, err)
@@ -199,10 +224,14 @@ def refine_ik(
     Returns:
         The joint angles (7,), the position error (m) and the normal's angle error (rad).
     """
-    q, pos_err, ang_err, _ = _ik_once(
-        _kin(), target_position, target_normal, q0, q0, iterations, damping, 0.0,
-        position_tolerance, angle_tolerance,
-    )  # fmt: skip
+    settings = IKSettings(
+        max_iterations=iterations,
+        damping=damping,
+        posture_gain=0.0,
+        stop_position=position_tolerance,
+        stop_angle=angle_tolerance,
+    )
+    q, pos_err, ang_err, _ = _ik_once(_kin(), target_position, target_normal, q0, q0, settings)
     return q, pos_err, ang_err
 
 
@@ -225,13 +254,7 @@ def solve_ik(
     q0: np.ndarray | None = None,
     *,
     rest: np.ndarray | None = None,
-    restarts: int = 8,
-    seed: int = 0,
-    max_iterations: int = 200,
-    position_tolerance: float = 1e-3,
-    normal_tolerance: float = 1e-2,
-    damping: float = 1e-3,
-    posture_gain: float = 0.05,
+    settings: IKSettings = IKSettings(),
 ) -> IKResult:
     """Joint angles that put the paddle centre at a position with its normal along a direction.
 
@@ -245,13 +268,7 @@ def solve_ik(
             backhand pass the negated face normal.
         q0: Initial guess (7,); default the home posture.
         rest: Null-space posture (7,); default ``q0``.
-        restarts: Extra random starts if the first does not converge.
-        seed: Seed of the random restarts.
-        max_iterations: Iterations per start.
-        position_tolerance: Success tolerance on the position (m).
-        normal_tolerance: Success tolerance on the normal's angle (rad).
-        damping: Damping of the least-squares steps.
-        posture_gain: Gain of the null-space posture term.
+        settings: Restarts, their seed, iterations, gains and tolerances.
 
     Returns:
         The :class:`IKResult` of the best start.
@@ -262,24 +279,22 @@ def solve_ik(
     target_normal = target_normal / np.linalg.norm(target_normal)
     q0 = HOME_QPOS.copy() if q0 is None else np.asarray(q0, dtype=float)
     rest = q0 if rest is None else np.asarray(rest, dtype=float)
-    rng = np.random.default_rng(seed)
+    polish = replace(settings, posture_gain=0.0)
+    tolerances = settings.position_tolerance, settings.normal_tolerance
+    rng = np.random.default_rng(settings.seed)
     best = None
-    for attempt in range(restarts + 1):
+    for attempt in range(settings.restarts + 1):
         start = q0 if attempt == 0 else rng.uniform(JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1])
-        q, pe, ne, it = _ik_once(
-            kin, target_position, target_normal, start, rest, max_iterations, damping, posture_gain
-        )
-        if posture_gain > 0 and not (pe < position_tolerance and ne < normal_tolerance):
+        q, pe, ne, it = _ik_once(kin, target_position, target_normal, start, rest, settings)
+        if settings.posture_gain > 0 and not (pe < tolerances[0] and ne < tolerances[1]):
             # polish without the posture pull, which can stall the last millimetres
-            q, pe, ne, it2 = _ik_once(
-                kin, target_position, target_normal, q, rest, max_iterations, damping, 0.0
-            )
+            q, pe, ne, it2 = _ik_once(kin, target_position, target_normal, q, rest, polish)
             it += it2
         score = pe + 0.1 * ne
         if best is None or score < best[0]:
             best = (score, q, pe, ne, it)
-        if pe < position_tolerance and ne < normal_tolerance:
+        if pe < tolerances[0] and ne < tolerances[1]:
             break
     _, q, pe, ne, it = best
-    ok = pe < position_tolerance and ne < normal_tolerance
+    ok = pe < tolerances[0] and ne < tolerances[1]
     return IKResult(q=q, success=bool(ok), position_error=pe, normal_error=ne, iterations=it)

@@ -18,7 +18,7 @@ import json
 import logging
 import os
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +38,7 @@ from tabletennis.physics.profiles import (
 )
 from tabletennis.primitives.aiming import aim_return, default_target
 from tabletennis.primitives.dmp import StrikingDMP
-from tabletennis.primitives.kinematics import joint_velocity, solve_ik
+from tabletennis.primitives.kinematics import IKSettings, joint_velocity, solve_ik
 from tabletennis.stimulus.launcher import PRESETS, launch
 
 LOG = logging.getLogger(__name__)
@@ -52,6 +52,8 @@ CONTACT_OFFSET = BALL_RADIUS + BLADE_HALF_THICKNESS
 JOINT_MARGIN = 0.02  # rad kept from the joint limits along a stroke
 HITTING_TIMES = (0.45, 0.5, 0.6, 0.7)  # s, candidate movement durations (shortest feasible wins)
 RETURN_TIME = 0.7  # s, follow-through and return to home
+#: Inverse kinematics of a primitive's hitting configuration: 12 restarts of 600 iterations.
+LIBRARY_IK = IKSettings(restarts=12, max_iterations=600)
 
 
 @dataclass(frozen=True, eq=False)
@@ -303,34 +305,47 @@ def make_primitive(
     flight_time: float,
     *,
     q_seed: np.ndarray | None = None,
-    restarts: int = 12,
-    seed: int = 0,
+    ik: IKSettings = LIBRARY_IK,
     aiming: AimingModel = LEGACY_AIMING,
 ) -> Primitive | str:
-    """Build one primitive (the return aimed with ``aiming``), or the reason it is infeasible."""
+    """Build one primitive (the return aimed with ``aiming``), or the reason it is infeasible.
+
+    Args:
+        name: The primitive's name.
+        stroke: ``"forehand"`` or ``"backhand"``.
+        hitting_point: Ball centre (3,) at the hit.
+        ball_velocity: The nominal incoming ball velocity (3,).
+        flight_time: Flight time (s) of the aimed return.
+        q_seed: Initial guess (7,) of inverse kinematics; default the home posture.
+        ik: Inverse kinematics' restarts, their seed, iterations and tolerances.
+        aiming: The contact model the return is aimed with.
+
+    Returns:
+        The primitive, or why it is infeasible.
+    """
     hp = np.asarray(hitting_point, dtype=float)
     v_in = np.asarray(ball_velocity, dtype=float)
     aim = aim_return(hp[None], v_in[None], default_target(hp[None]), flight_time, model=aiming)
     normal = aim.normal[0]
     face = normal if stroke == "forehand" else -normal
     paddle_centre = hp - CONTACT_OFFSET * normal
-    ik = solve_ik(paddle_centre, face, q_seed, restarts=restarts, seed=seed, max_iterations=600)
-    if not ik.success:
+    solution = solve_ik(paddle_centre, face, q_seed, settings=ik)
+    if not solution.success:
         return (
-            f"inverse kinematics failed (position error {ik.position_error * 100:.1f} cm, "
-            f"normal error {np.degrees(ik.normal_error):.1f} deg)"
+            f"inverse kinematics failed (position error {solution.position_error * 100:.1f} cm, "
+            f"normal error {np.degrees(solution.normal_error):.1f} deg)"
         )
-    qd = joint_velocity(ik.q, aim.paddle_velocity[0])
+    qd = joint_velocity(solution.q, aim.paddle_velocity[0])
     reason = None
     for hitting_time in HITTING_TIMES:
-        reason = stroke_check(ik.q, qd, hitting_time)
+        reason = stroke_check(solution.q, qd, hitting_time)
         if reason is None:
             return Primitive(
                 name=name,
                 stroke=stroke,
                 hitting_point=hp,
                 hitting_time=hitting_time,
-                q_hit=ik.q,
+                q_hit=solution.q,
                 qd_hit=qd,
                 ball_velocity=v_in,
                 normal=normal,
@@ -383,12 +398,15 @@ def generate_library(
     for done, k in enumerate(order):
         stroke, hp = cands[k]
         name = f"{stroke}_y{hp[1]:+.2f}_z{hp[2]:.2f}"
-        result = make_primitive(
-            name, stroke, hp, velocities[k], config.flight_time, restarts=config.restarts,
-            q_seed=solved.get((stroke, float(hp[2]))),
+        ik = replace(
+            LIBRARY_IK,
+            restarts=config.restarts,
             seed=int(np.random.default_rng([seed, k]).integers(2**31)),
-            aiming=aiming,
-        )  # fmt: skip
+        )
+        q_seed = solved.get((stroke, float(hp[2])))
+        result = make_primitive(
+            name, stroke, hp, velocities[k], config.flight_time, q_seed=q_seed, ik=ik, aiming=aiming
+        )
         if isinstance(result, str):
             LOG.warning("dropping primitive %s: %s", name, result)
         else:

@@ -41,6 +41,8 @@ from tabletennis.stimulus.types import Stimulus
 #: neighbouring boxes overlap and a ball is within reach of several primitives (on rally balls,
 #: 9.0 of the 10 nearest return it, against 7.3 with the boxes (0.16, 0.10) of a tiling).
 GENERALIZATION_RADIUS = (0.26, 0.16)
+#: Iterations of the inverse kinematics that adapts a primitive's hitting configuration.
+REFINE_ITERATIONS = 25
 #: Episode length (s) after launch.
 DEFAULT_HORIZON = EPISODE_HORIZON
 #: Flight times (s) of the return added to the library's own, tried in order while a
@@ -97,7 +99,6 @@ def generalize_strokes(
     velocity: np.ndarray,
     *,
     radius: tuple[float, float] = GENERALIZATION_RADIUS,
-    iterations: int = 25,
     aiming: AimingModel | None = None,
     flight_time: float | np.ndarray | None = None,
     spin: np.ndarray | None = None,
@@ -110,7 +111,7 @@ def generalize_strokes(
     measured contact under the default profile; the physics profile's aiming
     model, and the balls' ``spin`` where the model knows the contact) and a return of
     ``flight_time`` s (per ball or one for all; default: the library's); IK starts from the
-    primitive's ``q_hit``.
+    primitive's ``q_hit`` (at most ``REFINE_ITERATIONS`` iterations).
     """
     indices = np.asarray(indices, dtype=int)
     point = _generalized_point(library, indices, position, radius)
@@ -127,7 +128,7 @@ def generalize_strokes(
     qd_new = np.empty_like(q_prim)
     ok = np.empty(len(indices), dtype=bool)
     for k in range(len(indices)):  # per episode (small IK problems), not per time step
-        q, pe, ne = refine_ik(centre[k], face[k], q_prim[k], iterations=iterations)
+        q, pe, ne = refine_ik(centre[k], face[k], q_prim[k], iterations=REFINE_ITERATIONS)
         q_new[k] = q
         ok[k] = pe < 3e-3 and ne < 0.03
         qd_new[k] = joint_velocity(q, aim.paddle_velocity[k])
