@@ -8,6 +8,7 @@ physics profile gives the ones of its MuJoCo ball (``PhysicsProfile.flight``).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -153,38 +154,89 @@ def _integrate(position, velocity, duration, model, n, spin, *, trajectory):
     terms = (rows - 3) // width  # velocity (and spin): the rows whose norms scale their rate
     out = np.empty((n + 1 if trajectory else 1, 6, count))
     out[0] = y[:6]
+    rate = _rate_function(model, terms, width, count)
+    h, half, sixth = _full(h, rows, count), _full(0.5 * h, rows, count), _full(h / 6, rows, count)
+    scratch = np.empty_like(y)
+    y2, y3, y4 = (np.empty_like(y) for _ in range(3))
+    k1, k2, k3, k4 = (np.empty_like(y) for _ in range(4))
+
+    # the third stage's lift uses the second stage's spin (the model's integration rule)
+    stages = [
+        _stage_views(stage, lift_from, k, width, lifting)
+        for stage, lift_from, k in ((y, y, k1), (y2, y2, k2), (y3, y2, k3), (y4, y4, k4))
+    ]
+    for step in range(1, n + 1):  # over integration steps; every step is a whole-batch operation
+        rate(stages[0])
+        np.add(y, np.multiply(half, k1, scratch), y2)
+        rate(stages[1])
+        np.add(y, np.multiply(half, k2, scratch), y3)
+        rate(stages[2])
+        np.add(y, np.multiply(h, k3, scratch), y4)
+        rate(stages[3])
+        # y + h / 6 (k1 + 2 k2 + 2 k3 + k4), summed in that order
+        np.add(k1, np.multiply(2.0, k2, scratch), k1)
+        np.add(k1, np.multiply(2.0, k3, scratch), k1)
+        np.add(k1, k4, k1)
+        np.add(y, np.multiply(sixth, k1, k1), y)
+        if trajectory:
+            out[step] = y[:6]
+    if not trajectory:
+        out[0] = y[:6]
+    return out
+
+
+def _full(values: np.ndarray, rows: int, count: int) -> np.ndarray:
+    """A constant as a whole (rows, count) array, the shape of the operands it meets.
+
+    The products and sums with it are then the same without numpy's broadcasting in the
+    integration's inner loop (its per-call cost rules at planning's batch sizes).
+    """
+    return np.ascontiguousarray(np.broadcast_to(values, (rows, count)))
+
+
+def _stage_views(
+    stage: np.ndarray, lift_from: np.ndarray, k: np.ndarray, width: int, lifting: bool
+) -> _Stage:
+    """Views of one RK4 stage: its state ``stage``, its rate ``k``, its lift's spin's state.
+
+    The states' rows are the position (3), then the velocity (and the spin), ``width`` each;
+    ``lift_from`` is the state whose spin the stage's lift uses.
+    """
+    count = stage.shape[1]
+    terms = (stage.shape[0] - 3) // width
+    moving, k_moving = (a[3:].reshape(terms, width, count) for a in (stage, k))
+    w5, v5 = lift_from[3 + width :], stage[3 : 3 + width]
+    return _Stage(
+        velocity=stage[3:6],
+        moving=moving,
+        norms=moving[:, 0:3].transpose(1, 0, 2),
+        k_position=k[0:3],
+        k_velocity=k[3 : 3 + width],
+        k_moving=k_moving,
+        k_spin=k[3 + width :] if terms > 1 else None,
+        k_acceleration=k[3:6],
+        k_acceleration_again=k[6:8],
+        crossing=(w5[1:4], v5[2:5], w5[2:5], v5[1:4]) if lifting else None,
+    )
+
+
+def _rate_function(
+    model: FlightModel, terms: int, width: int, count: int
+) -> Callable[[_Stage], None]:
+    """The rate of ``model``'s equations at a stage, written into the stage's rate views.
+
+    Its buffers and constants are made once, for states of ``count`` columns whose rows are the
+    position (3), then ``terms`` (1: the velocity, 2: and the spin) of ``width`` rows each.
+    """
     # the squares by component (3, terms, N), so that each component's rows are contiguous
     square, speed = np.empty((3, terms, count)), np.empty((terms, count))
     speed_rows = speed[:, None, :]
-
-    # every constant as a whole array of the operands' shape: the same products and sums,
-    # without numpy's broadcasting in the inner loop (its per-call cost rules at these sizes)
-    def full(values: np.ndarray, rows_: int) -> np.ndarray:
-        return np.ascontiguousarray(np.broadcast_to(values, (rows_, count)))
-
-    scale = full(np.array([[model.drag], [model.spin_decay]])[:terms], terms)
-    offset = full(np.array([[model.linear_drag], [model.linear_spin_decay]])[:terms], terms)
-    gravity = full(np.resize(GRAVITY, width)[:, None], width)  # (0 0 -9.81 0 0), repeats too
-    h, half, sixth = full(h, rows), full(0.5 * h, rows), full(h / 6, rows)
+    scale = _full(np.array([[model.drag], [model.spin_decay]])[:terms], terms, count)
+    offset = _full(np.array([[model.linear_drag], [model.linear_spin_decay]])[:terms], terms, count)
+    # (0 0 -9.81 0 0), repeats too
+    gravity = _full(np.resize(GRAVITY, width)[:, None], width, count)
     lift = np.float64(model.lift)
     cross, other = np.empty((3, count)), np.empty((3, count))
-    scratch = np.empty_like(y)
-
-    def stage_views(stage: np.ndarray, lift_from: np.ndarray, k: np.ndarray) -> _Stage:
-        moving, k_moving = (a[3:].reshape(terms, width, count) for a in (stage, k))
-        w5, v5 = lift_from[3 + width :], stage[3 : 3 + width]
-        return _Stage(
-            velocity=stage[3:6],
-            moving=moving,
-            norms=moving[:, 0:3].transpose(1, 0, 2),
-            k_position=k[0:3],
-            k_velocity=k[3 : 3 + width],
-            k_moving=k_moving,
-            k_spin=k[3 + width :] if spin is not None else None,
-            k_acceleration=k[3:6],
-            k_acceleration_again=k[6:8],
-            crossing=(w5[1:4], v5[2:5], w5[2:5], v5[1:4]) if lifting else None,
-        )
 
     def rate(views: _Stage) -> None:  # outputs positional: numpy parses them faster than out=
         np.copyto(views.k_position, views.velocity)
@@ -206,29 +258,7 @@ def _integrate(position, velocity, duration, model, n, spin, *, trajectory):
             np.add(views.k_acceleration, cross, views.k_acceleration)
             np.add(views.k_acceleration_again, cross[0:2], views.k_acceleration_again)
 
-    y2, y3, y4 = (np.empty_like(y) for _ in range(3))
-    k1, k2, k3, k4 = (np.empty_like(y) for _ in range(4))
-    # the third stage's lift uses the second stage's spin (the model's integration rule)
-    stages = [stage_views(y, y, k1), stage_views(y2, y2, k2), stage_views(y3, y2, k3),
-              stage_views(y4, y4, k4)]  # fmt: skip
-    for step in range(1, n + 1):  # over integration steps; every step is a whole-batch operation
-        rate(stages[0])
-        np.add(y, np.multiply(half, k1, scratch), y2)
-        rate(stages[1])
-        np.add(y, np.multiply(half, k2, scratch), y3)
-        rate(stages[2])
-        np.add(y, np.multiply(h, k3, scratch), y4)
-        rate(stages[3])
-        # y + h / 6 (k1 + 2 k2 + 2 k3 + k4), summed in that order
-        np.add(k1, np.multiply(2.0, k2, scratch), k1)
-        np.add(k1, np.multiply(2.0, k3, scratch), k1)
-        np.add(k1, k4, k1)
-        np.add(y, np.multiply(sixth, k1, k1), y)
-        if trajectory:
-            out[step] = y[:6]
-    if not trajectory:
-        out[0] = y[:6]
-    return out
+    return rate
 
 
 def _spin_columns(spin: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
