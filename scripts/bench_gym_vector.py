@@ -28,6 +28,7 @@ from tabletennis.policy.gating import initial_policy
 from tabletennis.primitives.library import default_library
 from tabletennis.runs.backends import LocalBackend
 from tabletennis.runs.evaluation import evaluate
+from tabletennis.runs.options import EpisodeOptions
 from tabletennis.stimulus.source import BallSource
 
 
@@ -51,8 +52,8 @@ def main() -> None:
         episodes=args.num_envs,
         library=library,
         seed=99,
-        batch_size=args.num_envs,
         backend=backend,
+        options=EpisodeOptions(batch_size=args.num_envs),
     )
     obs, _ = env.reset(seed=99)
     env.step(sample_categorical(softmax_probabilities(policy.weights, obs), env.sampling_rng))
@@ -68,8 +69,8 @@ def main() -> None:
             library=library,
             source=BallSource(),
             seed=args.seed,
-            batch_size=args.num_envs,
             backend=backend,
+            options=EpisodeOptions(batch_size=args.num_envs),
         )
 
     def run_vector_env():

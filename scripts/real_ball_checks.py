@@ -32,6 +32,7 @@ from tabletennis.physics.profiles import LEGACY_AIMING  # noqa: E402
 from tabletennis.primitives.dmp import StrikingDMP  # noqa: E402
 from tabletennis.primitives.library import default_library, load_library  # noqa: E402
 from tabletennis.primitives.strokes import _trajectory_rows, plan_strokes  # noqa: E402
+from tabletennis.runs.options import EpisodeOptions  # noqa: E402
 from tabletennis.stimulus.launcher import launch  # noqa: E402
 
 #: Joint ranges (rad) of a real Barrett WAM (public WAM descriptions), joints 1-7.
@@ -59,7 +60,11 @@ def landing(library, incoming) -> dict:
     out = {}
     for name, model in (("frictionless", LEGACY_AIMING), ("contact", aiming_model())):
         result = episodes.simulate_episodes(
-            library, incoming.balls, nearest, stimulus=incoming.stimulus, aiming=model
+            library,
+            incoming.balls,
+            nearest,
+            stimulus=incoming.stimulus,
+            options=EpisodeOptions(aiming=model),
         ).outcomes
         plan = plan_strokes(library, nearest, incoming.stimulus, aiming=model)
         returned = result.label == Outcome.RETURNED

@@ -81,6 +81,7 @@ from tabletennis.primitives.library import (  # noqa: E402
 )
 from tabletennis.runs.backends import LocalBackend  # noqa: E402
 from tabletennis.runs.evaluation import evaluate, wilson_interval  # noqa: E402
+from tabletennis.runs.options import EpisodeOptions  # noqa: E402
 from tabletennis.runs.oracle import oracle  # noqa: E402
 from tabletennis.stimulus.source import BallSource  # noqa: E402
 
@@ -167,7 +168,11 @@ def run_job(job: dict) -> dict:
     if job["kind"] == "oracle":
         incoming = oracle_balls(launcher, job["balls"])
         res = oracle(
-            library, incoming.balls, stimulus=incoming.stimulus, generalize=True, backend=_backend()
+            library,
+            incoming.balls,
+            stimulus=incoming.stimulus,
+            backend=_backend(),
+            options=EpisodeOptions(generalize=True),
         )
         n = res.stimuli
         returned = res.labels == Outcome.RETURNED

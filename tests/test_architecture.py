@@ -47,3 +47,16 @@ def test_a_wrong_way_import_breaks_the_layers_contract(tmp_path):
     result = _lint(tmp_path, "--config", str(config))
     assert result.returncode != 0
     assert "toy.low -> toy.high" in result.stdout
+
+
+def test_no_import_circle_and_the_docs_draw_the_code_graph():
+    """No circle between modules, none upward, and docs/architecture.md's picture is current."""
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "architecture_graph.py"), "--check"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    doc = (ROOT / "docs" / "architecture.md").read_text()
+    assert "**0 import circles**" in doc and "**0 imports from a lower layer" in doc

@@ -25,6 +25,7 @@ from tabletennis.policy.gating import initial_policy
 from tabletennis.primitives.library import default_library
 from tabletennis.runs.backends import LocalBackend
 from tabletennis.runs.evaluation import BallSource, evaluate
+from tabletennis.runs.options import EpisodeOptions
 
 
 def backend(threads: int, chunk_size: int) -> LocalBackend:
@@ -75,8 +76,15 @@ def test_evaluation_is_identical_for_threads_and_chunks_and_differs_across_seeds
     for seed, (threads, chunk) in ((5, LAYOUTS[0]), (5, LAYOUTS[1]), (6, LAYOUTS[1])):
         local = backend(threads, chunk)
         try:
-            result = evaluate(policy, episodes=10, library=library, source=BallSource(),
-                              seed=seed, batch_size=5, backend=local)  # fmt: skip
+            result = evaluate(
+                policy,
+                episodes=10,
+                library=library,
+                source=BallSource(),
+                seed=seed,
+                backend=local,
+                options=EpisodeOptions(batch_size=5),
+            )
         finally:
             local.close()
         d = result.to_dict()

@@ -18,6 +18,7 @@ from tabletennis.primitives.strokes import (
     plan_strokes,
 )
 from tabletennis.runs.episodes import play_episodes
+from tabletennis.runs.options import EpisodeOptions
 from tabletennis.runs.oracle import oracle
 from tabletennis.stimulus.launcher import launch_balls
 from tabletennis.stimulus.prediction import predict_hitting_plane
@@ -118,7 +119,12 @@ def test_each_primitive_returns_the_ball_it_was_made_for(lib, pool, sim):
     near = np.linalg.norm(stim.position[sel, 1:] - lib.hitting_points[idx, 1:], axis=1)
     assert near.max() < 0.06
     out = play_episodes(
-        lib, balls.subset(sel), idx, stimulus=stim.subset(sel), generalize=False, simulator=sim
+        lib,
+        balls.subset(sel),
+        idx,
+        stimulus=stim.subset(sel),
+        simulator=sim,
+        options=EpisodeOptions(generalize=False),
     )
     assert list(out.label) == [Outcome.RETURNED] * len(names), [Outcome(v).name for v in out.label]
     assert np.all(out.landing_point[:, 0] < 0)  # on the opponent's half
@@ -142,10 +148,20 @@ def test_generalisation_is_local(lib, pool, sim):
     sel = np.concatenate([nearby, far])
     idx = np.full(len(sel), i)
     with_gen = play_episodes(
-        lib, balls.subset(sel), idx, stimulus=stim.subset(sel), generalize=True, simulator=sim
+        lib,
+        balls.subset(sel),
+        idx,
+        stimulus=stim.subset(sel),
+        simulator=sim,
+        options=EpisodeOptions(generalize=True),
     )
     without = play_episodes(
-        lib, balls.subset(sel), idx, stimulus=stim.subset(sel), generalize=False, simulator=sim
+        lib,
+        balls.subset(sel),
+        idx,
+        stimulus=stim.subset(sel),
+        simulator=sim,
+        options=EpisodeOptions(generalize=False),
     )
     assert (with_gen.label[:3] == Outcome.RETURNED).all()  # adapted: returns the nearby balls
     assert not (without.label[:3] == Outcome.RETURNED).any()  # as stored: misses them
@@ -171,7 +187,9 @@ def test_infeasible_strokes_are_labelled_invalid(lib, pool, sim):
 def test_oracle_bounds_random_choice(lib, pool, sim):
     balls, stim = pool
     sel = np.arange(2)
-    res = oracle(lib, balls.subset(sel), generalize=True, stimulus=stim.subset(sel))
+    res = oracle(
+        lib, balls.subset(sel), stimulus=stim.subset(sel), options=EpisodeOptions(generalize=True)
+    )
     assert res.labels.shape == (2, len(lib))
     returned = res.labels == Outcome.RETURNED
     assert res.success_rate == pytest.approx(returned.any(axis=1).mean())

@@ -21,6 +21,7 @@ from fake_library import FakeLibrary  # noqa: E402
 from tabletennis.physics.constants import HITTING_PLANE_X, HITTING_REGION_Y, HITTING_REGION_Z  # noqa: E402
 from tabletennis.policy.gating import initial_policy  # noqa: E402
 from tabletennis.runs.evaluation import evaluate, wilson_interval  # noqa: E402
+from tabletennis.runs.options import EpisodeOptions  # noqa: E402
 
 
 def test_wilson_interval_known_values():
@@ -34,7 +35,13 @@ def test_wilson_interval_known_values():
 def test_evaluate_matches_expected_success_and_is_deterministic():
     lib = FakeLibrary()
     pol = initial_policy("distance", lib, temperature=0.02)
-    kw = dict(episodes=3000, library=lib, source=FakeSource(), seed=3, batch_size=256)
+    kw = dict(
+        episodes=3000,
+        library=lib,
+        source=FakeSource(),
+        seed=3,
+        options=EpisodeOptions(batch_size=256),
+    )
     r1 = evaluate(pol, backend=FakeBackend(), **kw)
     r2 = evaluate(pol, backend=FakeBackend(), **kw)
     assert r1.to_dict() | {"seconds": 0, "episodes_per_second": 0} == r2.to_dict() | {
@@ -62,7 +69,9 @@ def test_greedy_beats_sampling_and_uniform_is_worst():
     kw = dict(episodes=2000, library=lib, source=FakeSource(), seed=1, backend=FakeBackend())
     uni = evaluate(initial_policy("uniform", lib), **kw).success_rate
     dist = evaluate(initial_policy("distance", lib, temperature=0.05), **kw).success_rate
-    greedy = evaluate(initial_policy("distance", lib, temperature=0.05), greedy=True, **kw)
+    greedy = evaluate(
+        initial_policy("distance", lib, temperature=0.05), options=EpisodeOptions(greedy=True), **kw
+    )
     assert uni < dist < greedy.success_rate
     assert greedy.success_rate == pytest.approx(0.9, abs=0.03)
 
@@ -140,7 +149,7 @@ class FakeBackend:
     def __init__(self):
         self.calls = 0
 
-    def play_batches(self, library, batches, *, generalize=True, full_horizon=False, progress=None):
+    def play_batches(self, library, batches, *, options=None, progress=None):
         out = []
         for b in batches:
             self.calls += 1

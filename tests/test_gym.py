@@ -16,6 +16,7 @@ from tabletennis.physics.outcomes import Outcome  # noqa: E402
 from tabletennis.policy.gating import initial_policy  # noqa: E402
 from tabletennis.primitives.library import default_library  # noqa: E402
 from tabletennis.runs.evaluation import evaluate, play_policy  # noqa: E402
+from tabletennis.runs.options import EpisodeDraw, EpisodeOptions  # noqa: E402
 from tabletennis.stimulus.source import BallSource  # noqa: E402
 
 
@@ -151,11 +152,20 @@ def test_vector_env_gives_evaluates_outcomes():
         actions.append(a)
     env.close()
     played = play_policy(
-        policy, library, episodes=n * batches, source=BallSource(), seed_key=[seed], batch_size=n
+        policy,
+        library,
+        EpisodeDraw(BallSource(), n * batches, [seed]),
+        options=EpisodeOptions(batch_size=n),
     )
     np.testing.assert_array_equal(np.concatenate(actions), played.actions)
     np.testing.assert_array_equal(np.concatenate(labels), played.label)
-    result = evaluate(policy, episodes=n * batches, library=library, seed=seed, batch_size=n)
+    result = evaluate(
+        policy,
+        episodes=n * batches,
+        library=library,
+        seed=seed,
+        options=EpisodeOptions(batch_size=n),
+    )
     counts = np.bincount(np.concatenate(labels), minlength=len(Outcome))
     assert result.outcomes == {o.name: int(counts[o]) for o in Outcome}
 

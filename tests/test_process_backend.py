@@ -8,6 +8,7 @@ import pytest
 from tabletennis.base.errors import UsageError
 from tabletennis.cli.common import backend_from_args
 from tabletennis.runs.backends import EpisodeBatch, LocalBackend, ProcessBackend
+from tabletennis.runs.options import EpisodeOptions
 
 
 @pytest.fixture(scope="module")
@@ -57,7 +58,7 @@ def test_workers_play_the_local_outcomes_whole_batches_or_split(library, workers
     _assert_same(split, LocalBackend(threads=1).play_batches(library, [whole])[0])
     # a whole evaluation: the same report (only the timings differ)
     policy = initial_policy("uniform", library)  # varied outcomes
-    kw = dict(episodes=12, library=library, seed=3, batch_size=5)
+    kw = dict(episodes=12, library=library, seed=3, options=EpisodeOptions(batch_size=5))
     drop = {"seconds": 0, "episodes_per_second": 0}
     ours = evaluate(policy, backend=workers, **kw).to_dict() | drop
     assert ours == evaluate(policy, backend=LocalBackend(threads=1), **kw).to_dict() | drop

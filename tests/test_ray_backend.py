@@ -18,6 +18,7 @@ import pytest  # noqa: E402
 from tabletennis.base.errors import UsageError  # noqa: E402
 from tabletennis.physics.outcomes import EpisodeOutcomes  # noqa: E402
 from tabletennis.runs.backends import EpisodeBatch, LocalBackend, play_split, split_batch  # noqa: E402
+from tabletennis.runs.options import EpisodeOptions  # noqa: E402
 from tabletennis.runs.ray_backend import (  # noqa: E402
     RAY_MISSING,
     RayBackend,
@@ -76,7 +77,7 @@ def test_evaluation_through_ray_equals_local(ray_session, library):
     from tabletennis.runs.evaluation import evaluate
 
     policy = initial_policy("uniform", library)  # varied outcomes
-    kw = dict(episodes=20, library=library, seed=11, batch_size=8)
+    kw = dict(episodes=20, library=library, seed=11, options=EpisodeOptions(batch_size=8))
     local = evaluate(policy, backend=LocalBackend(threads=1), **kw)
     backend = RayBackend()
     calls = []
@@ -119,9 +120,14 @@ def test_split_tasks_and_different_seeds(ray_session, library):
     seen = []
     for backend, size in ((LocalBackend(threads=1), 3), (RayBackend(), 4)):
         out = play_split(
-            backend, library, balls, indices, stimulus=stimulus, batch_size=size,
+            backend,
+            library,
+            balls,
+            indices,
+            stimulus=stimulus,
             progress=lambda d, t, i: seen.append((d, t)),
-        )  # fmt: skip
+            options=EpisodeOptions(batch_size=size),
+        )
         _assert_same_outcomes(out, whole)
     assert (8, 8) in seen
     # other primitives give other outcomes: the comparison is not vacuous
@@ -241,8 +247,10 @@ def test_oracle_through_ray_equals_the_simulator(ray_session, library):
     from tabletennis.stimulus.launcher import launch_balls
 
     balls = launch_balls("default", 1, np.random.default_rng([2, 0]))
-    local = oracle(library, balls, generalize=True, backend=LocalBackend(1))
-    remote = oracle(library, balls, generalize=True, backend=RayBackend(), batch_size=10)
+    local = oracle(library, balls, backend=LocalBackend(1), options=EpisodeOptions(generalize=True))
+    remote = oracle(
+        library, balls, backend=RayBackend(), options=EpisodeOptions(generalize=True, batch_size=10)
+    )
     np.testing.assert_array_equal(remote.labels, local.labels)
     assert remote.labels.shape == (1, len(library))
     assert remote.success_rate == local.success_rate and remote.random_rate == local.random_rate

@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
-from tabletennis.base.defaults import DEFAULT_BATCH_SIZE, DEFAULT_TEMPERATURE
+from tabletennis.base.defaults import DEFAULT_TEMPERATURE
 from tabletennis.base.errors import UsageError
 from tabletennis.cli.common import (
     LazyBar,
@@ -21,6 +21,7 @@ from tabletennis.cli.common import (
     add_threads_argument,
     backend_from_args,
     ball_source_from_args,
+    episode_options_from_args,
     library_from_args,
     positive_int,
     print_json,
@@ -98,11 +99,8 @@ def run(args: argparse.Namespace) -> int:
             library=library,
             source=source,
             seed=args.seed,
-            generalize=not args.no_generalize,
-            greedy=args.greedy,
-            batch_size=args.batch_size or DEFAULT_BATCH_SIZE,
             backend=backend,
-            full_horizon=args.full_horizon,
+            options=episode_options_from_args(args),
             progress=bar,
         )
     finally:

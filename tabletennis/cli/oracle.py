@@ -19,6 +19,7 @@ from tabletennis.cli.common import (
     add_threads_argument,
     backend_from_args,
     ball_source_from_args,
+    episode_options_from_args,
     library_from_args,
     positive_int,
     print_json,
@@ -58,10 +59,8 @@ def run(args: argparse.Namespace) -> int:
             library,
             incoming.balls,
             stimulus=incoming.stimulus,
-            generalize=not args.no_generalize,
             backend=backend,
-            physics=source.physics,
-            full_horizon=args.full_horizon,
+            options=episode_options_from_args(args, physics=source.physics),
             progress=bar,
         )
     finally:

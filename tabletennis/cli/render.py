@@ -20,6 +20,7 @@ from tabletennis.cli.common import (
     bounded_int,
     check_output_file,
     check_video_output,
+    episode_options_from_args,
     output_path,
     positive_int,
     print_json,
@@ -79,6 +80,7 @@ def _video(args: argparse.Namespace, size: tuple[int, int]) -> dict:
         incoming.balls,
         policy.greedy(incoming.stimulus),
         stimulus=incoming.stimulus,
+        options=episode_options_from_args(args),
         size=size,
     )
     labels = [Outcome(int(v)).name for v in outcomes.label]

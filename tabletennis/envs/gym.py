@@ -62,6 +62,7 @@ from tabletennis.primitives.library import PrimitiveLibrary, default_library, lo
 from tabletennis.runs.backends import LocalBackend
 from tabletennis.runs.episodes import simulate_episodes
 from tabletennis.runs.evaluation import DEFAULT_BATCH_SIZE
+from tabletennis.runs.options import EpisodeOptions
 from tabletennis.stimulus.source import BallSource
 from tabletennis.stimulus.types import IncomingBalls
 
@@ -133,10 +134,10 @@ class SelectionTask:
             incoming.balls,
             actions,
             stimulus=incoming.stimulus,
-            generalize=self.generalize,
             simulator=self.backend.simulator(),
-            keep_states=keep_states,
-            state_stride=_RENDER_STRIDE,
+            options=EpisodeOptions(
+                generalize=self.generalize, keep_states=keep_states, state_stride=_RENDER_STRIDE
+            ),
         )
 
     def check_actions(self, actions: Any, n: int) -> np.ndarray:

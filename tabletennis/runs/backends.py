@@ -19,21 +19,22 @@ from __future__ import annotations
 
 import math
 import multiprocessing
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
-from tabletennis.runs.episodes import play_episodes
 from tabletennis.physics.balls import BallStates
-from tabletennis.stimulus.types import Stimulus
 from tabletennis.physics.outcomes import EpisodeOutcomes
-from tabletennis.physics.profiles import DEFAULT_PROFILE
+from tabletennis.physics.profiles import DEFAULT_PROFILE, get_profile
 from tabletennis.physics.runtime import default_threads
 from tabletennis.physics.simulator import BatchSimulator
 from tabletennis.primitives.library import PrimitiveLibrary
+from tabletennis.runs.episodes import play_episodes
+from tabletennis.runs.options import DEFAULT_OPTIONS, EpisodeOptions
+from tabletennis.stimulus.types import Stimulus
 
 Progress = Callable[[int, int, dict], None]
 
@@ -64,19 +65,60 @@ class Backend(Protocol):
         library: PrimitiveLibrary,
         batches: Sequence[EpisodeBatch],
         *,
-        generalize: bool = True,
-        full_horizon: bool = False,
+        options: EpisodeOptions = DEFAULT_OPTIONS,
         progress: Progress | None = None,
     ) -> list[EpisodeOutcomes]:
         """Simulate every batch; returns one ``EpisodeOutcomes`` per batch, in order.
 
-        ``full_horizon`` simulates every episode's whole horizon in the full scene (the
-        reference) instead of only the steps that decide it (``simulate_episodes``).
+        ``options`` say how (``simulate_episodes``); ``progress(done, len(batches), {})`` is
+        called as batches complete (in any order).
         """
         ...
 
+    def close(self) -> None:
+        """Release what the backend holds (simulators, worker processes, a cluster)."""
+        ...
 
-class LocalBackend:
+
+class PartsBackend:
+    """The ``play_batches`` of every backend: cut batches into parts, run them, reassemble.
+
+    A backend says how large a part may be (``part_size``) and runs parts, reporting each as
+    it finishes (``run_parts``); the outcomes are the same whatever the parts and their order.
+    """
+
+    def part_size(self, batches: int, episodes: int) -> int | None:
+        """The most episodes of one part of a batch of ``episodes`` (None: the whole batch)."""
+        return None
+
+    def run_parts(
+        self, library: PrimitiveLibrary, parts: Sequence[EpisodeBatch], options: EpisodeOptions
+    ) -> Iterator[tuple[int, EpisodeOutcomes]]:
+        """Simulate the parts; yields ``(part index, outcomes)`` as each finishes."""
+        raise NotImplementedError
+
+    def play_batches(
+        self,
+        library: PrimitiveLibrary,
+        batches: Sequence[EpisodeBatch],
+        *,
+        options: EpisodeOptions = DEFAULT_OPTIONS,
+        progress: Progress | None = None,
+    ) -> list[EpisodeOutcomes]:
+        """Simulate every batch; returns one ``EpisodeOutcomes`` per batch, in order.
+
+        ``progress(done, len(batches), {})`` is called as batches complete (in any order).
+        """
+        parts = batch_parts(batches, lambda n: self.part_size(len(batches), n))
+        tracker = PartTracker([b for b, _ in parts], len(batches), progress)
+        outcomes: list[Any] = [None] * len(parts)
+        for i, result in self.run_parts(library, [part for _, part in parts], options):
+            outcomes[i] = result
+            tracker.finished(i)
+        return tracker.gather(outcomes)
+
+
+class LocalBackend(PartsBackend):
     """Plays batches in this process with reusable ``BatchSimulator``s (threads per core).
 
     Args:
@@ -94,32 +136,12 @@ class LocalBackend:
             self._simulators[physics] = BatchSimulator(physics=physics, **kwargs)
         return self._simulators[physics]
 
-    def play_batches(
-        self,
-        library: PrimitiveLibrary,
-        batches: Sequence[EpisodeBatch],
-        *,
-        generalize: bool = True,
-        full_horizon: bool = False,
-        progress: Progress | None = None,
-    ) -> list[EpisodeOutcomes]:
-        """Simulate the batches one after another with ``tabletennis.runs.episodes.play_episodes``."""
-        results = []
-        for done, batch in enumerate(batches, start=1):
-            results.append(
-                play_episodes(
-                    library,
-                    batch.balls,
-                    np.asarray(batch.indices),
-                    stimulus=batch.stimulus,
-                    generalize=generalize,
-                    simulator=self.simulator(batch.physics),
-                    full_horizon=full_horizon,
-                )
-            )
-            if progress is not None:
-                progress(done, len(batches), {})
-        return results
+    def run_parts(
+        self, library: PrimitiveLibrary, parts: Sequence[EpisodeBatch], options: EpisodeOptions
+    ) -> Iterator[tuple[int, EpisodeOutcomes]]:
+        """Simulate the parts one after another (``tabletennis.runs.episodes.play_episodes``)."""
+        for i, part in enumerate(parts):
+            yield i, play_part(library, part, options, self.simulator(part.physics))
 
     def close(self) -> None:
         """Release the simulators' thread pools (a later batch builds a new one)."""
@@ -142,34 +164,38 @@ def worker_simulator(threads: int, physics: str) -> BatchSimulator:
     return sim
 
 
-def play_batch(
+def play_part(
     library: PrimitiveLibrary,
     batch: EpisodeBatch,
-    generalize: bool,
-    threads: int,
-    full_horizon: bool = False,
+    options: EpisodeOptions,
+    simulator: BatchSimulator,
+) -> EpisodeOutcomes:
+    """Play one batch (or part of one) on ``simulator``; every backend's episodes run here."""
+    return play_episodes(
+        library,
+        batch.balls,
+        np.asarray(batch.indices),
+        stimulus=batch.stimulus,
+        simulator=simulator,
+        options=options,
+    )
+
+
+def play_batch(
+    library: PrimitiveLibrary, batch: EpisodeBatch, options: EpisodeOptions, threads: int
 ) -> EpisodeOutcomes:
     """Play one batch on this process's simulator; the body of a worker's task.
 
     Args:
         library: the primitive library.
         batch: the episodes (balls, chosen primitives, predicted stimulus, physics profile).
-        generalize: adapt the chosen primitives to the predicted balls.
+        options: how the episodes are simulated.
         threads: simulation threads (the CPUs the task holds).
-        full_horizon: simulate every episode's whole horizon (the reference).
 
     Returns:
         The batch's ``EpisodeOutcomes``.
     """
-    return play_episodes(
-        library,
-        batch.balls,
-        np.asarray(batch.indices),
-        stimulus=batch.stimulus,
-        generalize=generalize,
-        simulator=worker_simulator(threads, batch.physics),
-        full_horizon=full_horizon,
-    )
+    return play_part(library, batch, options, worker_simulator(threads, batch.physics))
 
 
 def split_batch(batch: EpisodeBatch, size: int | None) -> list[EpisodeBatch]:
@@ -231,7 +257,7 @@ class PartTracker:
         return [r[0] if len(r) == 1 else EpisodeOutcomes.concatenate(r) for r in results]
 
 
-class ProcessBackend:
+class ProcessBackend(PartsBackend):
     """Plays batches in worker processes on this machine (``spawn``ed once, then reused).
 
     Each worker plays whole batches, or slices of them when a round has fewer batches than
@@ -269,38 +295,30 @@ class ProcessBackend:
             )
         return self._pool
 
-    def play_batches(
-        self,
-        library: PrimitiveLibrary,
-        batches: Sequence[EpisodeBatch],
-        *,
-        generalize: bool = True,
-        full_horizon: bool = False,
-        progress: Progress | None = None,
-    ) -> list[EpisodeOutcomes]:
-        """Simulate every batch on the workers; one ``EpisodeOutcomes`` per batch, in order.
+    def part_size(self, batches: int, episodes: int) -> int | None:
+        """Fewer batches than workers (one per training iteration): share each out."""
+        return math.ceil(episodes / self.workers) if batches < self.workers else None
 
-        ``progress(done, len(batches), {})`` is called as batches complete (in any order).
-        """
+    def run_parts(
+        self, library: PrimitiveLibrary, parts: Sequence[EpisodeBatch], options: EpisodeOptions
+    ) -> Iterator[tuple[int, EpisodeOutcomes]]:
+        """Simulate the parts on the workers; yields each as it finishes."""
         pool = self.pool()
-        split = len(batches) < self.workers  # one batch per iteration: share it out
-        parts = batch_parts(batches, lambda n: math.ceil(n / self.workers) if split else None)
-        args = (generalize, self.threads_per_worker, full_horizon)
-        futures = [pool.submit(play_batch, library, part, *args) for _, part in parts]
-        tracker = PartTracker([b for b, _ in parts], len(batches), progress)
+        futures = [
+            pool.submit(play_batch, library, part, options, self.threads_per_worker)
+            for part in parts
+        ]
         index = {future: i for i, future in enumerate(futures)}
         pending = set(futures)
         try:
             while pending:
                 finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for future in finished:
-                    future.result()  # raise a worker's error here
-                    tracker.finished(index[future])
+                    yield index[future], future.result()  # a worker's error is raised here
         except BaseException:
             for future in pending:
                 future.cancel()
             raise
-        return tracker.gather([f.result() for f in futures])
 
     def close(self) -> None:
         """Stop the worker processes (a later batch starts new ones)."""
@@ -316,16 +334,13 @@ def play_split(
     indices: np.ndarray,
     *,
     stimulus: Stimulus | None = None,
-    generalize: bool = True,
-    batch_size: int = 256,
-    physics: str = DEFAULT_PROFILE,
-    full_horizon: bool = False,
+    options: EpisodeOptions = DEFAULT_OPTIONS,
     progress: Progress | None = None,
 ) -> EpisodeOutcomes:
-    """Play one long list of episodes on ``backend`` in batches of ``batch_size``; one result.
+    """Play one long list of episodes on ``backend`` in batches; one result.
 
     For callers whose episodes are already drawn (the oracle: every primitive against every
-    ball): the outcomes do not depend on ``batch_size`` or the backend.
+    ball): the outcomes do not depend on ``options.batch_size`` or the backend.
 
     Args:
         backend: where the batches run (``LocalBackend``, ``RayBackend``).
@@ -333,28 +348,23 @@ def play_split(
         balls: the N balls (``BallStates``).
         indices: the primitive of each episode (N,).
         stimulus: the balls' predicted hitting-plane crossing (computed per batch when None).
-        generalize: adapt the primitives to the predicted balls.
-        batch_size: episodes per batch (> 0).
-        physics: the physics profile of the episodes.
-        full_horizon: simulate every episode's whole horizon (the reference).
+        options: how the episodes are simulated, in batches of ``options.batch_size``; their
+            physics profile is ``options.physics`` (None: the default profile).
         progress: ``progress(done_episodes, N, {})`` as batches finish.
 
     Returns:
         The ``EpisodeOutcomes`` of the N episodes, in order.
     """
-    if batch_size <= 0:
-        raise ValueError(f"batch_size must be positive, got {batch_size}")
     indices = np.asarray(indices)
-    n = len(indices)
+    n, batch_size = len(indices), options.batch_size
     if n == 0:
         return EpisodeOutcomes.empty()
+    physics = get_profile(options.physics).name
     batches = split_batch(EpisodeBatch(balls, indices, stimulus, physics), batch_size)
 
     def report(done: int, total: int, info: dict) -> None:
         if progress is not None:
             progress(min(n, done * batch_size), n, info)
 
-    results = backend.play_batches(
-        library, batches, generalize=generalize, full_horizon=full_horizon, progress=report
-    )
+    results = backend.play_batches(library, batches, options=options, progress=report)
     return EpisodeOutcomes.concatenate(results)

@@ -11,19 +11,17 @@ with ``video=``, to an MP4); ``video_episodes`` writes only the video.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from reps.softmax import sample_categorical
-from tabletennis.base.defaults import DEFAULT_STATE_STRIDE
 from tabletennis.base.errors import UsageError
 from tabletennis.physics.arm import obstacle_boxes
 from tabletennis.physics.balls import BallStates
-from tabletennis.stimulus.types import Stimulus
 from tabletennis.physics.constants import TIMESTEP
-from tabletennis.physics.flight import AimingModel
 from tabletennis.physics.outcomes import EpisodeOutcomes, Outcome
 from tabletennis.physics.paddle_contact import aiming_model
 from tabletennis.physics.profiles import get_profile
@@ -38,7 +36,9 @@ from tabletennis.primitives.strokes import (
     follow_through,
     plan_strokes,
 )
+from tabletennis.runs.options import DEFAULT_OPTIONS, EpisodeOptions
 from tabletennis.stimulus.prediction import predict_hitting_plane
+from tabletennis.stimulus.types import IncomingBalls, Stimulus
 
 if TYPE_CHECKING:  # the recorder (rerun) and the renderer load only when an episode is written
     from tabletennis.io.recording import RecordingSummary
@@ -86,13 +86,8 @@ def simulate_episodes(
     indices: np.ndarray,
     *,
     stimulus: Stimulus | None = None,
-    generalize: bool = True,
     simulator: BatchSimulator | None = None,
-    physics: str | None = None,
-    keep_states: bool = False,
-    state_stride: int = 1,
-    full_horizon: bool = False,
-    aiming: AimingModel | None = None,
+    options: EpisodeOptions = DEFAULT_OPTIONS,
     progress: ProgressFn | None = None,
 ) -> SimulationResult:
     """Simulate primitive ``indices[n]`` against ball ``n``.
@@ -100,33 +95,28 @@ def simulate_episodes(
     By default only the steps that decide the outcome are simulated
     (``BatchSimulator.run_decisive``: the full scene from the stroke's start, the ball alone
     once it is out of the arm's reach after the hit, nothing once the label is final);
-    ``full_horizon`` (and ``keep_states``, for recordings) simulates every episode's whole
-    horizon in the full scene (``BatchSimulator.run``), the reference.
+    ``options.full_horizon`` (and ``options.keep_states``, for recordings) simulates every
+    episode's whole horizon in the full scene (``BatchSimulator.run``), the reference.
 
     Args:
         library: The primitive library.
         balls: The N balls at launch.
         indices: Primitive index per ball (N,).
         stimulus: The balls' hitting-plane prediction (predicted here when not given).
-        generalize: Adapt the primitives to the predicted balls.
-        simulator: The batched simulator (a new one, closed afterwards, when not given).
-        physics: The physics profile (default: the simulator's, else the default profile);
-            the prediction, the aiming and the simulation all use it.
-        keep_states: Also return the physics states (for recordings; memory N × T × nstate).
-        state_stride: Keep every ``state_stride``-th physics step with ``keep_states``.
-        full_horizon: Simulate the whole horizon of every episode in the full scene.
-        aiming: What the strokes' returns are aimed with (default ``aiming_model(physics)``,
-            the measured contact; another model only to compare aimings).
+        simulator: The batched simulator (a new one, closed afterwards, when not given); it
+            must be under ``options.physics`` when that is given.
+        options: How the episodes are simulated (physics, generalisation, horizon, states,
+            aiming); the prediction, the aiming and the simulation all use its profile.
         progress: Optional callback ``progress(done, total, info)``.
 
     Returns:
         The outcomes (and states) of the N episodes.
     """
-    physics = _physics_of(simulator, physics)
+    physics = _physics_of(simulator, options.physics)
     if stimulus is None:
         stimulus = predict_hitting_plane(balls, physics=physics)
-    aiming = aiming_model(physics) if aiming is None else aiming
-    plan = plan_strokes(library, indices, stimulus, generalize=generalize, aiming=aiming)
+    aiming = aiming_model(physics) if options.aiming is None else options.aiming
+    plan = plan_strokes(library, indices, stimulus, generalize=options.generalize, aiming=aiming)
     invalid = np.asarray(stimulus.valid, dtype=bool) & ~plan.feasible
     own = simulator is None
     sim = BatchSimulator(physics=physics) if own else simulator
@@ -135,12 +125,12 @@ def simulate_episodes(
         return controls_from_plan(plan.subset(slice(start, stop)))
 
     try:
-        if full_horizon or keep_states:
+        if options.full_horizon or options.keep_states:
             return sim.run(
                 balls,
                 controls,
-                keep_states=keep_states,
-                state_stride=state_stride,
+                keep_states=options.keep_states,
+                state_stride=options.state_stride,
                 invalid=invalid,
                 progress=progress,
             )
@@ -174,22 +164,18 @@ def play_episodes(
     indices: np.ndarray,
     *,
     stimulus: Stimulus | None = None,
-    generalize: bool = True,
     simulator: BatchSimulator | None = None,
-    physics: str | None = None,
-    full_horizon: bool = False,
+    options: EpisodeOptions = DEFAULT_OPTIONS,
     progress: ProgressFn | None = None,
 ) -> EpisodeOutcomes:
-    """The outcomes of ``simulate_episodes`` (same arguments, no states kept)."""
+    """The outcomes of ``simulate_episodes`` (same arguments; no states are kept)."""
     return simulate_episodes(
         library,
         balls,
         indices,
         stimulus=stimulus,
-        generalize=generalize,
         simulator=simulator,
-        physics=physics,
-        full_horizon=full_horizon,
+        options=options.replace(keep_states=False),
         progress=progress,
     ).outcomes
 
@@ -238,20 +224,21 @@ def video_episodes(
     indices: np.ndarray,
     *,
     stimulus: Stimulus | None = None,
-    generalize: bool = True,
     simulator: BatchSimulator | None = None,
+    options: EpisodeOptions = DEFAULT_OPTIONS,
     size: tuple[int, int] = (640, 360),
 ) -> tuple[EpisodeOutcomes, int]:
     """Simulate primitive ``indices[n]`` against ball ``n`` and write the episodes as an MP4.
 
     The video is real-time (``tabletennis.io.rendering.VIDEO_FPS``), one episode after the
-    other, each with its outcome and primitive written on its frames.
+    other, each with its outcome and primitive written on its frames; ``options`` say how
+    the episodes are simulated (their states are kept every ``options.state_stride`` steps).
 
     Returns:
         The outcomes and the number of frames written.
     """
     own = simulator is None
-    sim = BatchSimulator() if own else simulator
+    sim = BatchSimulator(physics=get_profile(options.physics).name) if own else simulator
     try:
         indices = np.asarray(indices, dtype=np.int64).reshape(-1)
         result = simulate_episodes(
@@ -259,10 +246,8 @@ def video_episodes(
             balls,
             indices,
             stimulus=stimulus,
-            generalize=generalize,
             simulator=sim,
-            keep_states=True,
-            state_stride=DEFAULT_STATE_STRIDE,
+            options=options.replace(keep_states=True),
         )
         frames = _write_video(path, library, indices, result, sim.model, size)
     finally:
@@ -271,51 +256,36 @@ def video_episodes(
     return result.outcomes, frames
 
 
-def record_episodes(
-    path: str | Path,
-    library: PrimitiveLibrary,
-    balls: BallStates,
-    *,
-    policy: GatingPolicy | None = None,
-    indices: np.ndarray | None = None,
-    seed: int = 0,
-    generalize: bool = True,
-    simulator: BatchSimulator | None = None,
-    physics: str | None = None,
-    stimulus: Stimulus | None = None,
-    state_stride: int = DEFAULT_STATE_STRIDE,
-    metadata: Mapping[str, Any] | None = None,
-    video: str | Path | None = None,
-    video_size: tuple[int, int] = (640, 360),
-) -> RecordingSummary:
-    """Simulate the balls with the chosen primitives, keeping the states, and write one ``.rrd``.
+@dataclass(frozen=True)
+class RecordingTarget:
+    """Where ``record_episodes`` writes, and what it adds to the recording.
 
-    Args:
+    Attributes:
         path: The ``.rrd`` file to write.
-        library: The primitive library (``tabletennis.primitives.library.PrimitiveLibrary``).
-        balls: The launched balls (``tabletennis.stimulus.launcher.BallStates``, N rows).
-        policy: A ``GatingPolicy``: its π(·|s) is logged as the gating bars, and it picks the
-            primitives when ``indices`` is None.
-        indices: The primitive per ball (N,); None: sampled from ``policy`` with
-            ``numpy.random.default_rng(seed)``, uniformly when ``policy`` is None too.
-        seed: Seed of the primitive choice (and of the recording id).
-        generalize: Adapt each primitive to its predicted ball.
-        simulator: A ``tabletennis.physics.simulator.BatchSimulator`` (default: a new one).
-        physics: The physics profile (as for ``simulate_episodes``); stored in the metadata.
-        stimulus: The balls' predicted hitting-plane crossing, if already known.
-        state_stride: Keep every ``state_stride``-th physics step.
         metadata: Extra facts to store (e.g. the training iteration).
         video: Also write the episodes as a real-time MP4 there (``video_episodes``).
         video_size: (width, height) of the video's frames.
-
-    Returns:
-        The summary of what was written.
     """
-    physics = _physics_of(simulator, physics)
-    if stimulus is None:
-        stimulus = predict_hitting_plane(balls, physics=physics)
-    n = len(balls.position)
-    k = len(library)
+
+    path: str | Path
+    metadata: Mapping[str, Any] | None = None
+    video: str | Path | None = None
+    video_size: tuple[int, int] = (640, 360)
+
+
+def choose_primitives(
+    library: PrimitiveLibrary,
+    stimulus: Stimulus,
+    policy: GatingPolicy | None,
+    indices: np.ndarray | None,
+    seed: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The gating's probabilities (N, K) and the primitive of each ball (N,).
+
+    ``indices`` when given (checked), else sampled from ``policy`` (uniformly without one)
+    with ``numpy.random.default_rng(seed)``.
+    """
+    n, k = len(stimulus), len(library)
     if policy is not None:
         policy.check_library(library)
         probabilities = np.asarray(policy.probabilities(stimulus), dtype=np.float64)
@@ -323,29 +293,65 @@ def record_episodes(
         probabilities = np.full((n, k), 1.0 / k)
     if indices is None:
         rng = np.random.default_rng(seed)
-        chosen = (
-            policy.sample(stimulus, rng)
-            if policy is not None
-            else sample_categorical(probabilities, rng)
-        )
+        if policy is not None:
+            return probabilities, policy.sample(stimulus, rng)
+        return probabilities, sample_categorical(probabilities, rng)
+    chosen = np.asarray(indices, dtype=np.int64).reshape(-1)
+    if chosen.shape != (n,) or np.any((chosen < 0) | (chosen >= k)):
+        raise UsageError(f"indices must be {n} primitive indices in [0, {k})")
+    return probabilities, chosen
+
+
+def record_episodes(
+    target: RecordingTarget,
+    library: PrimitiveLibrary,
+    balls: BallStates | IncomingBalls,
+    *,
+    policy: GatingPolicy | None = None,
+    indices: np.ndarray | None = None,
+    seed: int = 0,
+    simulator: BatchSimulator | None = None,
+    options: EpisodeOptions = DEFAULT_OPTIONS,
+) -> RecordingSummary:
+    """Simulate the balls with the chosen primitives, keeping the states, and write one ``.rrd``.
+
+    Args:
+        target: The ``.rrd`` file to write, its extra metadata and an optional video.
+        library: The primitive library (``tabletennis.primitives.library.PrimitiveLibrary``).
+        balls: The launched balls (N rows), with their predicted hitting-plane crossing when
+            already known (``IncomingBalls``).
+        policy: A ``GatingPolicy``: its π(·|s) is logged as the gating bars, and it picks the
+            primitives when ``indices`` is None.
+        indices: The primitive per ball (N,); None: sampled from ``policy`` with
+            ``numpy.random.default_rng(seed)``, uniformly when ``policy`` is None too.
+        seed: Seed of the primitive choice (and of the recording id).
+        simulator: A ``tabletennis.physics.simulator.BatchSimulator`` (default: a new one).
+        options: How the episodes are simulated; states are kept every
+            ``options.state_stride`` physics steps. The profile is stored in the metadata.
+
+    Returns:
+        The summary of what was written.
+    """
+    physics = _physics_of(simulator, options.physics)
+    if isinstance(balls, IncomingBalls):
+        balls, stimulus = balls.balls, balls.stimulus
     else:
-        chosen = np.asarray(indices, dtype=np.int64).reshape(-1)
-        if chosen.shape != (n,) or np.any((chosen < 0) | (chosen >= k)):
-            raise UsageError(f"indices must be {n} primitive indices in [0, {k})")
+        stimulus = predict_hitting_plane(balls, physics=physics)
+    probabilities, chosen = choose_primitives(library, stimulus, policy, indices, seed)
     if simulator is None:
         simulator = BatchSimulator(physics=physics)
+    state_stride, generalize = options.state_stride, options.generalize
     result = simulate_episodes(
         library,
         balls,
         chosen,
         stimulus=stimulus,
-        generalize=generalize,
         simulator=simulator,
-        keep_states=True,
-        state_stride=state_stride,
+        options=options.replace(physics=physics, keep_states=True),
     )
-    if video is not None:
-        _write_video(video, library, chosen, result, simulator.model, video_size)
+    if target.video is not None:
+        _write_video(target.video, library, chosen, result, simulator.model, target.video_size)
+    path, metadata, k = target.path, target.metadata, len(library)
     from tabletennis.io.recording import write_recording
 
     return write_recording(

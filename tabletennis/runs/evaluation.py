@@ -11,18 +11,18 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from tabletennis.runs.backends import Backend, EpisodeBatch, LocalBackend
 from tabletennis.base.defaults import DEFAULT_BATCH_SIZE as DEFAULT_BATCH_SIZE  # re-exported
-from tabletennis.base.errors import UsageError
 from tabletennis.physics.outcomes import EpisodeOutcomes
 from tabletennis.policy.gating import GatingPolicy
 from tabletennis.primitives.library import PrimitiveLibrary, default_library
+from tabletennis.runs.backends import Backend, EpisodeBatch, LocalBackend
+from tabletennis.runs.options import DEFAULT_OPTIONS, EpisodeDraw, EpisodeOptions
 from tabletennis.stimulus.source import BallSource
 
 #: Batches handed to the backend at a time (progress is reported after each round), unless the
@@ -80,82 +80,66 @@ def _outcome_counts(outcomes: EpisodeOutcomes) -> dict[str, int]:
 def play_policy(
     policy: GatingPolicy,
     library: PrimitiveLibrary,
+    draw: EpisodeDraw,
     *,
-    episodes: int,
-    source: BallSource,
-    seed_key: Sequence[int],
-    start: int = 0,
-    batch_size: int = DEFAULT_BATCH_SIZE,
-    generalize: bool = True,
-    greedy: bool = False,
     backend: Backend | None = None,
-    full_horizon: bool = False,
+    options: EpisodeOptions = DEFAULT_OPTIONS,
     progress: Progress | None = None,
 ) -> PlayedEpisodes:
-    """Play ``episodes`` episodes: batch b draws from ``default_rng([*seed_key, b])``.
+    """Play the episodes of ``draw``: batch b draws from ``default_rng([*draw.seed_key, b])``.
 
     Args:
         policy: the gating (must belong to ``library``).
         library: the primitive library.
-        episodes: number of episodes (> 0).
-        source: where the balls come from.
-        seed_key: the seed prefix, e.g. ``[seed]`` (evaluation) or ``[seed, iteration]``.
-        start: row offset into a balls file (file order).
-        batch_size: episodes per batch.
-        generalize: adapt the chosen primitive to the predicted ball.
-        greedy: pick the most probable primitive instead of sampling.
+        draw: which episodes: their ball source, count, seed prefix and file offset.
         backend: runs the batches (default ``LocalBackend()``).
-        full_horizon: simulate every episode's whole horizon (the reference).
+        options: how they are played (``options.greedy``: the most probable primitive
+            instead of a sample) and simulated, in batches of ``options.batch_size``.
         progress: ``progress(done_episodes, episodes, {"success_rate": …})``.
 
     Returns:
         The concatenated ``PlayedEpisodes``.
     """
-    if episodes <= 0 or batch_size <= 0:
-        raise UsageError(f"episodes and batch size must be positive, got {episodes}, {batch_size}")
     backend = backend or LocalBackend()
-    sizes = [min(batch_size, episodes - b0) for b0 in range(0, episodes, batch_size)]
-    phis, actions, logps, rewards, labels = [], [], [], [], []
+    episodes, batch_size = draw.episodes, options.batch_size
+    batches = math.ceil(episodes / batch_size)
+    played: list[tuple[np.ndarray, ...]] = []
     counts: dict[str, int] = {}
-    done = 0
     seconds = 0.0
     # a cluster backend asks for more batches at a time to keep every worker busy
     per_round = max(1, int(getattr(backend, "batches_per_round", BATCHES_PER_ROUND)))
-    for r0 in range(0, len(sizes), per_round):
-        jobs = []
-        for b in range(r0, min(r0 + per_round, len(sizes))):
-            rng = np.random.default_rng([*seed_key, b])
-            incoming = source.draw(start + b * batch_size, sizes[b], rng)
-            balls, stimulus = incoming.balls, incoming.stimulus
-            logp = policy.log_probabilities(stimulus)
-            a = np.argmax(logp, axis=1) if greedy else policy.sample(stimulus, rng)
-            phis.append(policy.phi(stimulus))
-            actions.append(a)
-            logps.append(logp[np.arange(len(a)), a])
-            jobs.append(EpisodeBatch(balls, a, stimulus, source.physics))
+    for r0 in range(0, batches, per_round):
+        jobs, chosen = [], []
+        for b in range(r0, min(r0 + per_round, batches)):
+            job, phi, logp = _draw_batch(policy, draw, b, options)
+            jobs.append(job)
+            chosen.append((phi, job.indices, logp))
         t0 = time.perf_counter()
-        results = backend.play_batches(
-            library, jobs, generalize=generalize, full_horizon=full_horizon
-        )
+        results = backend.play_batches(library, jobs, options=options)
         seconds += time.perf_counter() - t0
-        for res in results:
-            rewards.append(np.asarray(res.reward, dtype=float))
-            labels.append(np.asarray(res.label))
+        for (phi, actions, logp), res in zip(chosen, results, strict=True):
+            played.append((phi, actions, logp, np.asarray(res.reward, float), res.label))
             for k, v in _outcome_counts(res).items():
                 counts[k] = counts.get(k, 0) + v
-            done += len(rewards[-1])
         if progress is not None:
-            rate = float(np.concatenate(rewards).mean())
-            progress(done, episodes, {"success_rate": rate})
-    return PlayedEpisodes(
-        phi=np.concatenate(phis),
-        actions=np.concatenate(actions),
-        log_prob=np.concatenate(logps),
-        reward=np.concatenate(rewards),
-        label=np.concatenate(labels),
-        outcomes=counts,
-        seconds=seconds,
-    )
+            rate = float(np.concatenate([p[3] for p in played]).mean())
+            progress(sum(len(p[3]) for p in played), episodes, {"success_rate": rate})
+    phi, actions, log_prob, reward, label = (np.concatenate(c) for c in zip(*played, strict=True))
+    return PlayedEpisodes(phi, actions, log_prob, reward, np.asarray(label), counts, seconds)
+
+
+def _draw_batch(
+    policy: GatingPolicy, draw: EpisodeDraw, b: int, options: EpisodeOptions
+) -> tuple[EpisodeBatch, np.ndarray, np.ndarray]:
+    """Batch ``b`` of ``draw``: its balls and chosen primitives, their features and log π."""
+    size = min(options.batch_size, draw.episodes - b * options.batch_size)
+    rng = np.random.default_rng([*draw.seed_key, b])
+    incoming = draw.source.draw(draw.start + b * options.batch_size, size, rng)
+    stimulus = incoming.stimulus
+    logp = policy.log_probabilities(stimulus)
+    a = np.argmax(logp, axis=1) if options.greedy else policy.sample(stimulus, rng)
+    job = EpisodeBatch(incoming.balls, a, stimulus, draw.source.physics)
+    return job, policy.phi(stimulus), logp[np.arange(len(a)), a]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -253,11 +237,8 @@ def evaluate(
     library: PrimitiveLibrary | None = None,
     source: BallSource | None = None,
     seed: int = 0,
-    generalize: bool = True,
-    greedy: bool = False,
-    batch_size: int = DEFAULT_BATCH_SIZE,
     backend: Backend | None = None,
-    full_horizon: bool = False,
+    options: EpisodeOptions = DEFAULT_OPTIONS,
     progress: Progress | None = None,
 ) -> EvaluationResult:
     """The success rate of ``policy`` over ``episodes`` headless episodes.
@@ -270,37 +251,22 @@ def evaluate(
         source: where the balls come from (default: the default launcher preset), and the
             physics profile the episodes run under (``BallSource.physics``).
         seed: batch b draws from ``numpy.random.default_rng([seed, b])``.
-        generalize: adapt the chosen primitive to the predicted ball.
-        greedy: pick the most probable primitive instead of sampling from the gating.
-        batch_size: episodes per batch.
         backend: runs the batches (default ``LocalBackend()``).
-        full_horizon: simulate every episode's whole horizon (the reference).
+        options: how the episodes are played and simulated (``greedy``, ``generalize``,
+            ``full_horizon``, ``batch_size``).
         progress: ``progress(done, total, info)`` callback.
 
     Returns:
         The ``EvaluationResult``.
     """
-    if episodes <= 0:
-        raise UsageError(f"episodes must be a positive integer, got {episodes}")
     if library is None:
         library = default_library()
     policy.check_library(library)
     source = source or BallSource()
     source.check()
+    draw = EpisodeDraw(source, episodes, (seed,))
     t0 = time.perf_counter()
-    played = play_policy(
-        policy,
-        library,
-        episodes=episodes,
-        source=source,
-        seed_key=[seed],
-        batch_size=batch_size,
-        generalize=generalize,
-        greedy=greedy,
-        backend=backend,
-        full_horizon=full_horizon,
-        progress=progress,
-    )
+    played = play_policy(policy, library, draw, backend=backend, options=options, progress=progress)
     seconds = time.perf_counter() - t0
     return summarize(
         played, policy.num_primitives, seconds, policy.name, source.describe(), source.physics

@@ -11,13 +11,14 @@ import time
 
 import numpy as np
 
-from tabletennis.runs.backends import Backend, LocalBackend, Progress, play_split
 from tabletennis.physics.balls import BallStates
-from tabletennis.stimulus.types import Stimulus
 from tabletennis.physics.outcomes import Outcome
-from tabletennis.physics.profiles import DEFAULT_PROFILE
+from tabletennis.physics.profiles import DEFAULT_PROFILE, get_profile
 from tabletennis.primitives.library import PrimitiveLibrary
+from tabletennis.runs.backends import Backend, LocalBackend, Progress, play_split
+from tabletennis.runs.options import DEFAULT_OPTIONS, EpisodeOptions
 from tabletennis.stimulus.prediction import predict_hitting_plane
+from tabletennis.stimulus.types import Stimulus
 
 #: How close an outcome came to a return, best first (for the oracle's failure breakdown).
 #: ROBOT_TOUCH ranks above MISS: the robot met the ball, if not with the blade's face.
@@ -75,12 +76,9 @@ def oracle(
     library: PrimitiveLibrary,
     balls: BallStates,
     *,
-    generalize: bool,
     stimulus: Stimulus | None = None,
     backend: Backend | None = None,
-    batch_size: int = 256,
-    physics: str = DEFAULT_PROFILE,
-    full_horizon: bool = False,
+    options: EpisodeOptions = DEFAULT_OPTIONS,
     progress: Progress | None = None,
 ) -> OracleResult:
     """Try every primitive of the library against every ball (the ceiling of selection).
@@ -88,16 +86,16 @@ def oracle(
     Args:
         library: The primitive library (K primitives).
         balls: N balls at launch; N * K episodes are simulated.
-        generalize: Adapt each primitive to each predicted ball.
         stimulus: The balls' hitting-plane prediction (predicted here when not given).
         backend: Where the episodes run (default: a ``LocalBackend`` of this process, closed
             afterwards); the outcomes are the same on every backend.
-        batch_size: Episodes per batch.
-        physics: The physics profile (prediction, aiming and simulation).
-        full_horizon: Simulate every episode's whole horizon (the reference).
+        options: How the episodes are simulated (``generalize``: adapt each primitive to each
+            predicted ball; the physics profile of the prediction, aiming and simulation;
+            ``full_horizon``; ``batch_size``).
         progress: Optional callback ``progress(done, total, info)`` over the N * K episodes.
     """
     start = time.perf_counter()
+    physics = get_profile(options.physics).name
     if stimulus is None:
         stimulus = predict_hitting_plane(balls, physics=physics)
     n, k = len(balls), len(library)
@@ -112,10 +110,7 @@ def oracle(
             balls.subset(rows),
             indices,
             stimulus=stimulus.subset(rows),
-            generalize=generalize,
-            batch_size=batch_size,
-            physics=physics,
-            full_horizon=full_horizon,
+            options=options.replace(physics=physics),
             progress=progress,
         )
     finally:
@@ -135,7 +130,7 @@ def oracle(
     return OracleResult(
         stimuli=n,
         primitives=k,
-        generalize=generalize,
+        generalize=options.generalize,
         success_rate=float(returned.any(axis=1).mean()) if n else 0.0,
         random_rate=float(returned.mean()) if n else 0.0,
         failures=failures,

@@ -21,19 +21,14 @@ from __future__ import annotations
 import math
 import os
 import socket
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
-from tabletennis.runs.backends import (
-    EpisodeBatch,
-    PartTracker,
-    Progress,
-    batch_parts,
-    play_batch,
-)
 from tabletennis.base.errors import UsageError
 from tabletennis.physics.outcomes import EpisodeOutcomes
 from tabletennis.primitives.library import PrimitiveLibrary
+from tabletennis.runs.backends import EpisodeBatch, PartsBackend, play_batch
+from tabletennis.runs.options import EpisodeOptions
 
 #: The message when ray cannot be imported.
 RAY_MISSING = (
@@ -91,7 +86,7 @@ def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
         ) from None
 
 
-class RayBackend:
+class RayBackend(PartsBackend):
     """Plays batches of episodes as Ray tasks, one batch (or slice) per task.
 
     Args:
@@ -176,36 +171,23 @@ class RayBackend:
             ref = self._libraries[key] = self._ray.put(library)
         return ref
 
-    def play_batches(
-        self,
-        library: PrimitiveLibrary,
-        batches: Sequence[EpisodeBatch],
-        *,
-        generalize: bool = True,
-        full_horizon: bool = False,
-        progress: Progress | None = None,
-    ) -> list[EpisodeOutcomes]:
-        """Simulate every batch on the cluster; returns one ``EpisodeOutcomes`` per batch, in order.
+    def part_size(self, batches: int, episodes: int) -> int | None:
+        """``task_episodes``: the most episodes of one task (None: one task per batch)."""
+        return self.task_episodes
 
-        ``progress(done, len(batches), {})`` is called as batches complete (in any order).
-        """
+    def run_parts(
+        self, library: PrimitiveLibrary, parts: Sequence[EpisodeBatch], options: EpisodeOptions
+    ) -> Iterator[tuple[int, EpisodeOutcomes]]:
+        """Simulate the parts as Ray tasks; yields each as it finishes."""
         ray = self.connect()
         lib = self._library_ref(library)
-        parts = batch_parts(batches, lambda n: self.task_episodes)
-        refs = [
-            self._remote.remote(lib, part, generalize, self.threads_per_task, full_horizon)
-            for _, part in parts
-        ]
-        tracker = PartTracker([b for b, _ in parts], len(batches), progress)
+        refs = [self._remote.remote(lib, part, options, self.threads_per_task) for part in parts]
         index = {ref: i for i, ref in enumerate(refs)}
-        outcomes: list[Any] = [None] * len(refs)
         pending = list(refs)
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
             for ref in ready:
-                outcomes[index[ref]] = ray.get(ref)
-                tracker.finished(index[ref])
-        return tracker.gather(outcomes)
+                yield index[ref], ray.get(ref)
 
     def close(self) -> None:
         """Drop the shipped libraries and shut down the Ray instance if this backend started it."""
