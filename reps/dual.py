@@ -346,19 +346,10 @@ def solve_dual(
     log_q = _log_q(q)
     shift, unit = return_units(base, q)
     base_n = (0.5 * base - 0.5 * shift) / (0.5 * unit)  # halved: no overflow near 1e308
-    ridge_n = ridge * unit
-    start = np.zeros(d + 1)
-    if theta0 is None:
-        start[:-1] = least_squares_theta(base_n, differences, q)
-    else:
-        start[:-1] = np.asarray(theta0, dtype=float) / unit
-    start[-1] = initial_eta(bellman_errors(start[:-1], base_n, differences), q, epsilon)
-    if eta0 is not None:
-        start[-1] = float(np.clip(eta0 / unit, *ETA_BOUNDS))
-    args = (base_n, differences, log_q, epsilon, ridge_n)
+    args = (base_n, differences, log_q, epsilon, ridge * unit)
     result = minimize(
         reps_dual,
-        start,
+        _starting_point(base_n, differences, epsilon, q, unit, theta0, eta0),
         args=args,
         jac=True,
         method="L-BFGS-B",
@@ -371,13 +362,6 @@ def solve_dual(
     value_n, grad = reps_dual(x, *args)
     theta_n, eta_n = x[:-1], float(x[-1])
     weights = dual_weights(bellman_errors(theta_n, base_n, differences), eta_n, log_q)
-    # The projected gradient: dg/deta only counts where eta could still move.
-    g_eta = grad[-1]
-    if (eta_n <= ETA_BOUNDS[0] * (1 + 1e-9) and g_eta > 0) or (
-        eta_n >= ETA_BOUNDS[1] * (1 - 1e-9) and g_eta < 0
-    ):
-        g_eta = 0.0
-    small_gradient = max(np.max(np.abs(grad[:-1]), initial=0.0), abs(g_eta)) < 1e-5
     # eta at its upper bound means the stationarity constraints cannot be met within KL <= eps
     # (the dual is unbounded below): report failure rather than a meaningless solution.
     feasible = eta_n < ETA_BOUNDS[1] * (1 - 1e-6)
@@ -393,7 +377,41 @@ def solve_dual(
         weights=weights,
         kl=kl_divergence(weights, q),
         dual_value=float(_in_units(np.array(value_n), unit, shift)),
-        success=bool((result.success or small_gradient) and feasible),
+        success=bool((result.success or _small_gradient(grad, eta_n)) and feasible),
         iterations=int(result.nit),
         message=str(result.message),
     )
+
+
+def _starting_point(
+    base_n: np.ndarray,
+    differences: Any,
+    epsilon: float,
+    q: np.ndarray,
+    unit: float,
+    theta0: np.ndarray | None,
+    eta0: float | None,
+) -> np.ndarray:
+    """The start ``[θₙ, ηₙ]`` of :func:`solve_dual` in units of the returns (``unit``)."""
+    start = np.zeros(differences.shape[1] + 1)
+    if theta0 is None:
+        start[:-1] = least_squares_theta(base_n, differences, q)
+    else:
+        start[:-1] = np.asarray(theta0, dtype=float) / unit
+    start[-1] = initial_eta(bellman_errors(start[:-1], base_n, differences), q, epsilon)
+    if eta0 is not None:
+        start[-1] = float(np.clip(eta0 / unit, *ETA_BOUNDS))
+    return start
+
+
+def _small_gradient(grad: np.ndarray, eta: float) -> bool:
+    """Whether the projected gradient of the dual at ``[θ, η]`` is below 1e-5 in every entry.
+
+    dg/dη only counts where η could still move (not pushing outwards at a bound of η).
+    """
+    g_eta = grad[-1]
+    if (eta <= ETA_BOUNDS[0] * (1 + 1e-9) and g_eta > 0) or (
+        eta >= ETA_BOUNDS[1] * (1 - 1e-9) and g_eta < 0
+    ):
+        g_eta = 0.0
+    return max(np.max(np.abs(grad[:-1]), initial=0.0), abs(g_eta)) < 1e-5

@@ -308,21 +308,14 @@ def policy_iteration_update(
         sample_weights=averages.counts,
         ridge=ridge,
     )
-    visited = np.zeros(S * A, dtype=bool)
-    visited[averages.pairs] = True
-    visited = visited.reshape(S, A)
-    delta = np.zeros(S * A)
-    delta[averages.pairs] = result.delta
-    delta = delta.reshape(S, A)
-    counts = np.zeros(S * A)
-    counts[averages.pairs] = averages.counts
-    counts = counts.reshape(S, A)
+    visited = _pair_table(averages.pairs, True, prior.shape, bool)
+    delta = _pair_table(averages.pairs, result.delta, prior.shape)
+    counts = _pair_table(averages.pairs, averages.counts, prior.shape)
     state_counts = counts.sum(axis=1)
     mean_delta = (counts * delta).sum(axis=1) / np.maximum(state_counts, 1)
     delta = np.where(visited, delta, mean_delta[:, None])
-    p_state = np.zeros(S * A)
-    p_state[averages.pairs] = result.weights
-    determined = p_state.reshape(S, A).sum(axis=1) > MIN_STATE_MASS
+    p_state = _pair_table(averages.pairs, result.weights, prior.shape)
+    determined = p_state.sum(axis=1) > MIN_STATE_MASS
     policy = np.where(determined[:, None], actor_update(prior, delta, result.eta), prior)
     return PolicyIterationResult(
         policy=policy,
@@ -333,6 +326,15 @@ def policy_iteration_update(
         visited=visited,
         success=result.success,
     )
+
+
+def _pair_table(
+    pairs: np.ndarray, values: Any, shape: tuple[int, int], dtype: type = float
+) -> np.ndarray:
+    """An (S, A) table of ``dtype``: ``values`` at the flat indices ``pairs``, zeros elsewhere."""
+    table = np.zeros(shape[0] * shape[1], dtype=dtype)
+    table[pairs] = values
+    return table.reshape(shape)
 
 
 def mixture_policy(policies: np.ndarray, state_counts: np.ndarray) -> np.ndarray:

@@ -24,6 +24,7 @@ caller's results stay bit-identical. numpy and scipy only.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
@@ -267,6 +268,21 @@ def check_actions(actions: Any, k: int) -> np.ndarray:
     return array
 
 
+@dataclass(frozen=True)
+class FitOptions:
+    """L-BFGS-B's settings in :func:`fit_weighted_logistic`.
+
+    Attributes:
+        max_iter: iteration limit.
+        gtol: projected-gradient tolerance.
+        ftol: relative-reduction tolerance (None: scipy's default).
+    """
+
+    max_iter: int = 200
+    gtol: float = 1e-9
+    ftol: float | None = 1e-12
+
+
 def fit_weighted_logistic(
     phi: Any,
     actions: np.ndarray,
@@ -274,11 +290,9 @@ def fit_weighted_logistic(
     initial: np.ndarray,
     *,
     l2: float = 1e-3,
-    max_iter: int = 200,
     normalize: bool = True,
-    gtol: float = 1e-9,
-    ftol: float | None = 1e-12,
     form: FitForm = "partition",
+    options: FitOptions = FitOptions(),
 ) -> np.ndarray:
     """Weighted multinomial logistic regression for W, warm-started at and L2-tied to ``initial``.
 
@@ -293,15 +307,13 @@ def fit_weighted_logistic(
         sample_weights: w_n ≥ 0, shape (N,), with a positive sum when ``normalize``.
         initial: W₀ (K, D), the starting point and the L2 anchor.
         l2: strength of the pull towards W₀.
-        max_iter: L-BFGS-B iteration limit.
         normalize: divide the weights by their sum (False: use them as given).
-        gtol: L-BFGS-B's projected-gradient tolerance.
-        ftol: L-BFGS-B's relative-reduction tolerance (None: scipy's default).
         form: the arithmetic of the same objective. ``"partition"``: the part of the likelihood
             linear in W (:func:`chosen_statistics`) is computed once and the log-partition per
             evaluation (:func:`weighted_log_partition`; the gating network's fit).
             ``"log_probabilities"``: log π by :func:`log_softmax` with ``method="logsumexp"``
             at every evaluation (the Mountain-Car actor's fit, sparse tile features).
+        options: L-BFGS-B's iteration limit and tolerances.
 
     Returns:
         The fitted W, shape of ``initial``.
@@ -326,10 +338,10 @@ def fit_weighted_logistic(
         objective = _log_probability_objective(phi, actions, w, initial, l2)
     else:
         raise ValueError(f"form must be 'partition' or 'log_probabilities', got {form!r}")
-    options: dict[str, float] = {"maxiter": max_iter, "gtol": gtol}
-    if ftol is not None:
-        options["ftol"] = ftol
-    result = minimize(objective, initial.ravel(), jac=True, method="L-BFGS-B", options=options)
+    settings: dict[str, float] = {"maxiter": options.max_iter, "gtol": options.gtol}
+    if options.ftol is not None:
+        settings["ftol"] = options.ftol
+    result = minimize(objective, initial.ravel(), jac=True, method="L-BFGS-B", options=settings)
     return result.x.reshape(initial.shape)
 
 

@@ -72,8 +72,15 @@ from reps.benchmarks.mountain_car import (
     VectorMountainCar,
     default_tile_coder,
 )
-from reps.dual import solve_dual
-from reps.softmax import bounded_logit_step, fit_weighted_logistic, gumbel_max_sample, log_softmax
+from reps.benchmarks.tile_coding import TileCoder
+from reps.dual import DualSolution, solve_dual
+from reps.softmax import (
+    FitOptions,
+    bounded_logit_step,
+    fit_weighted_logistic,
+    gumbel_max_sample,
+    log_softmax,
+)
 
 ACTORS = ("regression", "wml")
 ACTOR_PRIORS = ("mixture", "current")
@@ -293,12 +300,96 @@ def fit_gibbs_policy(
         sample_weights,
         weights0,
         l2=ridge / actions.size,
-        max_iter=max_iterations,
         normalize=False,
-        gtol=1e-10,
-        ftol=None,
         form="log_probabilities",
+        options=FitOptions(max_iter=max_iterations, gtol=1e-10, ftol=None),
     )
+
+
+#: One block of samples: active tiles of s and s' (M, T), actions (M,), goal flags (M,) and the
+#: policy weights (3, d) that generated them.
+Block = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def sample_block(
+    env: VectorMountainCar,
+    coder: TileCoder,
+    weights: np.ndarray,
+    horizon: int,
+    rng: np.random.Generator,
+    recorder: EpisodeRecorder,
+) -> Block:
+    """Run the Gibbs policy ``weights`` on every car for ``horizon`` steps (the reset trick).
+
+    A car whose episode ends restarts; its sample's s' is the state it restarts from. The
+    completed episodes go to ``recorder``.
+    """
+    shape = (horizon, env.n)
+    idx = np.empty((*shape, coder.n_tilings), dtype=np.int64)
+    next_idx = np.empty_like(idx)
+    actions = np.empty(shape, dtype=np.int64)
+    at_goal = np.empty(shape, dtype=bool)
+    current = coder.indices(env.states)
+    for t in range(horizon):
+        a = gumbel_max_sample(policy_logits(weights, current), rng)
+        batch = env.step(a)
+        recorder.add(batch)
+        idx[t], actions[t], at_goal[t] = current, a, batch.at_goal
+        current = coder.indices(batch.next_states)
+        done = batch.at_goal | batch.truncated
+        if done.any():
+            current[done] = coder.indices(env.states[done])
+        next_idx[t] = current
+    flat = (-1, coder.n_tilings)
+    return idx.reshape(flat), next_idx.reshape(flat), actions.ravel(), at_goal.ravel(), weights
+
+
+def actor_step(
+    config: RepsMountainCarConfig,
+    dual: DualSolution,
+    weights: np.ndarray,
+    idx: np.ndarray,
+    actions: np.ndarray,
+    behaviour: list[np.ndarray],
+) -> tuple[np.ndarray, float]:
+    """The actor (``config.actor``): the policy weights after one update.
+
+    Args:
+        config: the meta-parameters.
+        dual: the critic's solution on the samples.
+        weights: (3, d) the current policy's weights π_k.
+        idx: (M, T) active tiles of the sampled states.
+        actions: (M,) actions taken.
+        behaviour: the weights (3, d) of the policies that generated the samples' blocks.
+
+    Returns:
+        The new weights (3, d) and the fraction of the step towards the fit that was taken.
+    """
+    logits = policy_logits(weights, idx)
+    if config.actor == "wml":
+        sample_weights = dual.weights
+        if config.actor_prior == "current" and len(behaviour) > 1:
+            sample_weights = sample_weights * mixture_ratio(behaviour, weights, idx, actions)
+            sample_weights = sample_weights / sample_weights.sum()
+        fitted = fit_gibbs_policy(
+            idx, actions, sample_weights, weights, config.actor_ridge, config.actor_iterations
+        )
+        direction = fitted - weights
+        step_size = bounded_logit_step(
+            logits, policy_logits(direction, idx), 1.0, config.epsilon, method="logsumexp"
+        )
+        fraction = step_size
+    else:
+        direction = regress_bellman_errors(idx, actions, dual.delta, weights.shape[1], config.ridge)
+        step_size = bounded_logit_step(
+            logits,
+            policy_logits(direction, idx),
+            1.0 / dual.eta,
+            config.epsilon,
+            method="logsumexp",
+        )
+        fraction = step_size * dual.eta
+    return weights + step_size * direction, fraction
 
 
 def reps_mountain_car(
@@ -328,32 +419,9 @@ def reps_mountain_car(
     weights = np.zeros((N_ACTIONS, coder.n_features))
     horizon = config.steps_per_update // config.cars
     stats: list[UpdateStats] = []
-    window: deque[tuple[np.ndarray, ...]] = deque(maxlen=config.reuse)
+    window: deque[Block] = deque(maxlen=config.reuse)
     for k in range(n_updates):
-        idx = np.empty((horizon, config.cars, config.n_tilings), dtype=np.int64)
-        next_idx = np.empty_like(idx)
-        actions = np.empty((horizon, config.cars), dtype=np.int64)
-        at_goal = np.empty((horizon, config.cars), dtype=bool)
-        current = coder.indices(env.states)
-        for t in range(horizon):
-            a = gumbel_max_sample(policy_logits(weights, current), rng)
-            batch = env.step(a)
-            recorder.add(batch)
-            idx[t], actions[t], at_goal[t] = current, a, batch.at_goal
-            current = coder.indices(batch.next_states)
-            done = batch.at_goal | batch.truncated
-            if done.any():
-                current[done] = coder.indices(env.states[done])
-            next_idx[t] = current
-        window.append(
-            (
-                idx.reshape(-1, config.n_tilings),
-                next_idx.reshape(-1, config.n_tilings),
-                actions.ravel(),
-                at_goal.ravel(),
-                weights,
-            )
-        )
+        window.append(sample_block(env, coder, weights, horizon, rng, recorder))
         # Each car's samples over the window form one chain (cars carry over between blocks).
         idx, next_idx, actions, at_goal = (
             np.concatenate([block[i] for block in window]) for i in range(4)
@@ -372,40 +440,8 @@ def reps_mountain_car(
                 max_iterations=config.dual_iterations,
             )
             theta = dual.theta
-            logits = policy_logits(weights, idx)
-            if config.actor == "wml":
-                sample_weights = dual.weights
-                if config.actor_prior == "current" and len(window) > 1:
-                    sample_weights = sample_weights * mixture_ratio(
-                        [block[4] for block in window], weights, idx, actions
-                    )
-                    sample_weights = sample_weights / sample_weights.sum()
-                fitted = fit_gibbs_policy(
-                    idx,
-                    actions,
-                    sample_weights,
-                    weights,
-                    config.actor_ridge,
-                    config.actor_iterations,
-                )
-                direction = fitted - weights
-                step_size = bounded_logit_step(
-                    logits, policy_logits(direction, idx), 1.0, config.epsilon, method="logsumexp"
-                )
-                fraction = step_size
-            else:
-                direction = regress_bellman_errors(
-                    idx, actions, dual.delta, coder.n_features, config.ridge
-                )
-                step_size = bounded_logit_step(
-                    logits,
-                    policy_logits(direction, idx),
-                    1.0 / dual.eta,
-                    config.epsilon,
-                    method="logsumexp",
-                )
-                fraction = step_size * dual.eta
-            weights = weights + step_size * direction
+            behaviour = [block[4] for block in window]
+            weights, fraction = actor_step(config, dual, weights, idx, actions, behaviour)
             stats.append(UpdateStats(dual.eta, dual.kl, goals, dual.success, False, fraction))
         if progress is not None:
             log = recorder.log()
