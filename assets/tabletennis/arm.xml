@@ -1,5 +1,6 @@
 <!--
-  A Barrett-WAM-like 7-DoF arm holding a table-tennis paddle (the robot of DESIGN.md §2).
+  A Barrett-WAM-like 7-DoF arm holding a table-tennis paddle (its kinematics and limits:
+  tabletennis/physics/arm.py).
 
   Included by scene.xml (<include file="arm.xml"/>); it also compiles on its own.
   World frame: origin on the floor under the table centre, z up, the robot at the +x end.

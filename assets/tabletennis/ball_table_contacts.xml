@@ -1,9 +1,9 @@
 <!--
   The ball's contacts with the table halves, the net and the floor, and the sensors that the
-  outcome labeller reads (tabletennis/outcomes.py). Included after table.xml and ball.xml.
+  outcome labeller reads (tabletennis/physics/outcomes.py). Included after table.xml and ball.xml.
 
   MuJoCo has no restitution parameter: each pair is a spring-damper with direct (negative) solref
-  "-stiffness -damping", calibrated at timestep 0.001 (DESIGN.md §2; tests/test_calibration.py):
+  "-stiffness -damping", calibrated at timestep 0.001 (tests/test_calibration.py):
   - ball-table "-1e6 -55": a ball dropped from 0.305 m rises to 0.23-0.26 m (0.244 on average
     over the phase of the impact within a step; air drag included); the normal velocity ratio
     is 0.89-0.99 (0.93 on average) over 2-8 m/s. The friction rows need their own, much more

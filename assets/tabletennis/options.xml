@@ -1,5 +1,5 @@
 <!--
-  Simulation options shared by every scene (DESIGN.md §2): timestep 0.001 s (stiff ball contacts
+  Simulation options shared by every scene: timestep 0.001 s (stiff ball contacts
   add energy at 0.002), implicitfast integrator, elliptic friction cones, and air with the density
   and viscosity that MuJoCo's ellipsoid fluid model needs for drag and Magnus lift.
 -->

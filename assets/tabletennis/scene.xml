@@ -2,11 +2,12 @@
   The table-tennis scene: table, net, floor, the ball and the 7-DoF arm with its paddle.
 
   Parts: options.xml (timestep, integrator, air), table.xml, ball.xml, arm.xml (the robot, owned
-  with tabletennis/arm.py), ball_table_contacts.xml and ball_paddle_contacts.xml (calibrated ball
+  with tabletennis/physics/arm.py), ball_table_contacts.xml and ball_paddle_contacts.xml
+  (calibrated ball
   contacts and their sensors), ball_robot_contacts.xml (the ball against the rest of the robot).
   This file adds the sensors for arm collisions and ball-robot contacts and the keyframe.
 
-  Sensors (sensordata, read by name in tabletennis/outcomes.py): ball_own, ball_opponent,
+  Sensors (sensordata, read by name in tabletennis/physics/outcomes.py): ball_own, ball_opponent,
   ball_net, ball_floor, ball_pos, clock, ball_paddle (count and normal), paddle_axis,
   ball_paddle_distance, arm_table, arm_net, ball_robot (the ball's contacts with the whole robot,
   the blade's included).

@@ -1,5 +1,5 @@
 <!--
-  Regulation table-tennis table, net and floor (ITTF sizes; see tabletennis/constants.py).
+  Regulation table-tennis table, net and floor (ITTF sizes; see tabletennis/physics/constants.py).
 
   World frame: origin on the floor under the table centre, z up, x along the table's length,
   the robot at +x. The two halves of the top are separate geoms so that contacts say which side
