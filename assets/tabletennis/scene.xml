@@ -3,8 +3,8 @@
 
   Parts: options.xml (timestep, integrator, air), table.xml, ball.xml, arm.xml (the robot, owned
   with tabletennis/physics/arm.py), ball_table_contacts.xml and ball_paddle_contacts.xml
-  (calibrated ball
-  contacts and their sensors), ball_robot_contacts.xml (the ball against the rest of the robot).
+  (calibrated ball contacts and their sensors), ball_robot_contacts.xml (the ball against the
+  rest of the robot).
   This file adds the sensors for arm collisions and ball-robot contacts and the keyframe.
 
   Sensors (sensordata, read by name in tabletennis/physics/outcomes.py): ball_own, ball_opponent,
