@@ -114,7 +114,7 @@ def test_ball_flies_the_same_in_the_ball_scene_as_beside_the_resting_arm(case):
     # until the ball comes near the arm at home (where the simulator stops using the flight)
     from tabletennis.physics.arm import robot_gap
     from tabletennis.physics.constants import BALL_RADIUS
-    from tabletennis.physics.simulator import ROBOT_MARGIN
+    from tabletennis.physics.decisive import ROBOT_MARGIN
 
     gap = robot_gap(sb[..., qb[:3]], np.broadcast_to(HOME_QPOS, (8, steps, 7)))
     apart = np.cumsum(gap <= BALL_RADIUS + ROBOT_MARGIN, axis=1) == 0
@@ -156,7 +156,7 @@ def test_a_ball_flying_alone_that_comes_near_the_robot_goes_back_to_the_full_sce
     """Any part of the robot counts, not only the blade: here the forearm of the arm at home."""
     from tabletennis.physics.arm import arm_base_position, arm_reach, robot_gap
     from tabletennis.physics.constants import BALL_RADIUS
-    from tabletennis.physics.simulator import ROBOT_MARGIN
+    from tabletennis.physics.decisive import ROBOT_MARGIN, PlannedRobot, _check_flights, _Episodes
 
     horizon, m = 60, 2
     base = arm_base_position()
@@ -182,12 +182,17 @@ def test_a_ball_flying_alone_that_comes_near_the_robot_goes_back_to_the_full_sce
     contact = np.ones((7, m, horizon), dtype=bool)
     arm = np.ones((m, horizon), dtype=bool)
     distance = np.zeros((m, horizon))
-    BatchSimulator._check_flights(
-        np.arange(m), np.array([20, 20]), left, frontier, position,
-        lambda rows, at: np.broadcast_to(HOME_QPOS, at.shape + (7,)),
-        base, arm_reach() + near, near, horizon,
-        back=(phase, restart, full_state, left_state, hold, contact, arm, distance),
+    episodes = _Episodes(
+        contact=contact, arm=arm, position=position, distance=distance,
+        bad=np.zeros(m, dtype=bool), phase=phase, restart=restart, frontier=frontier,
+        full_state=full_state, ball_state=np.zeros((m, 14)), left=left, left_state=left_state,
+        hold=hold,
     )  # fmt: skip
+    home = PlannedRobot(
+        lambda rows, at: np.broadcast_to(HOME_QPOS, at.shape + (7,)),
+        base, arm_reach() + near, near,
+    )  # fmt: skip
+    _check_flights(episodes, np.arange(m), np.array([20, 20]), home, horizon)
     assert phase.tolist() == [0, 1]  # back to the full scene; the other flies on
     assert restart[0] == frontier[0] == 10 and hold[0] == 31
     np.testing.assert_array_equal(full_state[0], left_state[0])

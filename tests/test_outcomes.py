@@ -9,7 +9,13 @@ from hypothesis import strategies as st
 
 from tabletennis.physics import scene
 from tabletennis.physics.constants import EPISODE_STEPS, TIMESTEP
-from tabletennis.physics.outcomes import EpisodeOutcomes, Outcome, ball_decided, label_outcomes
+from tabletennis.physics.outcomes import (
+    BallContacts,
+    EpisodeOutcomes,
+    Outcome,
+    ball_decided,
+    label_outcomes,
+)
 from tabletennis.physics.simulator import BatchSimulator
 from tabletennis.primitives import aiming
 from tabletennis.stimulus import launcher, prediction
@@ -35,17 +41,21 @@ def batch_of(*episodes):
     return batch
 
 
+def contacts_of(batch):
+    """The ball's contacts of a batch of ``batch_of``."""
+    return BallContacts(
+        batch["paddle"], batch["own"], batch["opponent"], batch["net"], batch["floor"],
+        robot=batch["robot"], face=batch["face"],
+    )  # fmt: skip
+
+
 def label(*episodes, invalid=None):
     batch = batch_of(*episodes)
     n, t = batch["paddle"].shape
     position = np.zeros((n, t, 3))
     position[..., 0] = np.arange(t) * 0.01  # x encodes the step, to check the landing point
     distance = np.tile(np.linspace(1.0, -0.001, t), (n, 1))
-    return label_outcomes(
-        batch["paddle"], batch["own"], batch["opponent"], batch["net"], batch["floor"],
-        batch["arm"], position, distance, robot=batch["robot"], face=batch["face"],
-        invalid=invalid,
-    )  # fmt: skip
+    return label_outcomes(contacts_of(batch), batch["arm"], position, distance, invalid=invalid)
 
 
 BOUNCE = ("own", 50, 3)
@@ -197,10 +207,7 @@ def test_a_decided_label_does_not_change_with_later_contacts(events, frontier):
     for a in cut.values():
         a[frontier:] = False
     b = batch_of(cut)
-    decided, _, _ = ball_decided(
-        b["paddle"], b["own"], b["opponent"], b["net"], b["floor"], np.array([frontier]),
-        robot=b["robot"], face=b["face"],
-    )  # fmt: skip
+    decided, _, _ = ball_decided(contacts_of(b), np.array([frontier]))
     if decided[0]:
         assert label(cut).label[0] == label(e).label[0]
     if frontier == T:

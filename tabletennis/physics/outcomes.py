@@ -147,6 +147,39 @@ class EpisodeOutcomes:
         )
 
 
+@dataclasses.dataclass(frozen=True)
+class BallContacts:
+    """The ball's contacts in a batch of N episodes at each of T steps (bool or contact counts).
+
+    Attributes:
+        paddle: (N, T) ball-blade contact.
+        own: (N, T) ball-robot's-half contact.
+        opponent: (N, T) ball-opponent's-half contact.
+        net: (N, T) ball-net contact.
+        floor: (N, T) ball-floor contact.
+        robot: (N, T) ball contact with any part of the robot but the blade (None: none).
+        face: (N, T) whether the blade contact's normal is the face's (``FACE_ANGLE``) at
+            every step (None: every blade contact is the face's).
+    """
+
+    paddle: np.ndarray
+    own: np.ndarray
+    opponent: np.ndarray
+    net: np.ndarray
+    floor: np.ndarray
+    robot: np.ndarray | None = None
+    face: np.ndarray | None = None
+
+    def as_bool(self) -> BallContacts:
+        """The same contacts as bool arrays (a count above 0 is a contact)."""
+        paddle, own, opponent, net, floor = (
+            np.asarray(a) > 0 for a in (self.paddle, self.own, self.opponent, self.net, self.floor)
+        )
+        robot = None if self.robot is None else np.asarray(self.robot) > 0
+        face = None if self.face is None else np.asarray(self.face) > 0
+        return BallContacts(paddle, own, opponent, net, floor, robot=robot, face=face)
+
+
 def _onsets(contact: np.ndarray, gap: int) -> np.ndarray:
     """Where a touch starts: in contact now and not during the previous ``gap`` steps."""
     if gap == 1:  # not in contact the step before (no running sums needed)
@@ -171,18 +204,8 @@ def _first(mask: np.ndarray, after: np.ndarray | None = None) -> np.ndarray:
     return np.where(found, mask.argmax(axis=1), t)
 
 
-def _events(
-    paddle: np.ndarray,
-    own: np.ndarray,
-    opponent: np.ndarray,
-    net: np.ndarray,
-    floor: np.ndarray,
-    timestep: float,
-    merge_gap: float,
-    robot: np.ndarray | None = None,
-    face: np.ndarray | None = None,
-) -> dict[str, np.ndarray]:
-    """The ball's events (step indices, T where none yet) from (N, T) bool contacts.
+def _events(contacts: BallContacts, timestep: float, merge_gap: float) -> dict[str, np.ndarray]:
+    """The ball's events (step indices, T where none yet) from (N, T) bool ``contacts``.
 
     ``paddle`` are the ball's contacts with the blade, ``face`` (None: all of them) whether the
     contact normal at a step is the face's, ``robot`` (None: none) the ball's contacts with the
@@ -192,6 +215,8 @@ def _events(
     Every event at step j depends on the rows up to j only, so on a partly simulated episode
     (rows from some frontier on still False) an event before the frontier is final.
     """
+    paddle, robot, face = contacts.paddle, contacts.robot, contacts.face
+    own, opponent, net, floor = contacts.own, contacts.opponent, contacts.net, contacts.floor
     for name, a in (("own", own), ("opponent", opponent), ("net", net), ("floor", floor)):
         if a.shape != paddle.shape:
             raise ValueError(f"{name} contacts have shape {a.shape}, expected {paddle.shape}")
@@ -250,30 +275,18 @@ def _events(
 
 
 def ball_decided(
-    paddle: np.ndarray,
-    own: np.ndarray,
-    opponent: np.ndarray,
-    net: np.ndarray,
-    floor: np.ndarray,
+    contacts: BallContacts,
     frontier: np.ndarray,
     *,
-    robot: np.ndarray | None = None,
-    face: np.ndarray | None = None,
     timestep: float = TIMESTEP,
     merge_gap: float = 0.005,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Whether the ball's part of each label is final, from the rows simulated so far.
 
     Args:
-        paddle: (N, T) ball-blade contacts, simulated for the rows before ``frontier`` (later
-            rows False), as ``label_outcomes`` takes them.
-        own: (N, T) ball-robot's-half contacts, likewise.
-        opponent: (N, T) ball-opponent's-half contacts, likewise.
-        net: (N, T) ball-net contacts, likewise.
-        floor: (N, T) ball-floor contacts, likewise.
+        contacts: the ball's (N, T) contacts, simulated for the rows before ``frontier``
+            (later rows False), as ``label_outcomes`` takes them.
         frontier: (N,) the first row not yet simulated.
-        robot: (N, T) ball contacts with the robot but the blade, likewise (None: none).
-        face: (N, T) the blade contact's normal is the face's, likewise (None: always).
         timestep: seconds per step.
         merge_gap: as in ``label_outcomes``.
 
@@ -283,12 +296,7 @@ def ball_decided(
         (its landing may still be to come); (N,) bool, decided only by a touch of the robot
         (``ROBOT_TOUCH``: the ball may still be near the blade, whose distance goes on).
     """
-    paddle, own, opponent, net, floor = (
-        np.asarray(a) > 0 for a in (paddle, own, opponent, net, floor)
-    )
-    robot = None if robot is None else np.asarray(robot) > 0
-    face = None if face is None else np.asarray(face) > 0
-    ev = _events(paddle, own, opponent, net, floor, timestep, merge_gap, robot, face)
+    ev = _events(contacts.as_bool(), timestep, merge_gap)
     f = np.asarray(frontier)
     # final: the ball's label was decided, or it touched the robot (then or after: unchanged)
     final = ev["final"] < f
@@ -297,17 +305,11 @@ def ball_decided(
 
 
 def label_outcomes(
-    paddle: np.ndarray,
-    own: np.ndarray,
-    opponent: np.ndarray,
-    net: np.ndarray,
-    floor: np.ndarray,
+    contacts: BallContacts,
     arm: np.ndarray,
     ball_position: np.ndarray,
     paddle_distance: np.ndarray,
     *,
-    robot: np.ndarray | None = None,
-    face: np.ndarray | None = None,
     timestep: float = TIMESTEP,
     invalid: np.ndarray | None = None,
     merge_gap: float = 0.005,
@@ -315,17 +317,10 @@ def label_outcomes(
     """Label a batch of episodes from their per-step contacts (module docstring: the rules).
 
     Args:
-        paddle: (N, T) ball-blade contact (bool or contact counts) at every step.
-        own: (N, T) ball-robot's-half contact.
-        opponent: (N, T) ball-opponent's-half contact.
-        net: (N, T) ball-net contact.
-        floor: (N, T) ball-floor contact.
+        contacts: the ball's (N, T) contacts at every step.
         arm: (N, T) contact of the arm or paddle with the table or the net.
         ball_position: (N, T, 3) ball position at every step.
         paddle_distance: (N, T) ball-blade distance at every step.
-        robot: (N, T) ball contact with any part of the robot but the blade (None: none).
-        face: (N, T) whether the blade contact's normal is the face's (``FACE_ANGLE``) at
-            every step (None: every blade contact is the face's).
         timestep: seconds per step (row t is at time t * timestep).
         invalid: (N,) bool, episodes to label ``INVALID`` regardless (unstable, limits).
         merge_gap: touches of the paddle closer than this (s) count as one.
@@ -333,13 +328,10 @@ def label_outcomes(
     Returns:
         The outcomes of the N episodes.
     """
-    paddle, own, opponent, net, floor, arm = (
-        np.asarray(a) > 0 for a in (paddle, own, opponent, net, floor, arm)
-    )
-    robot = None if robot is None else np.asarray(robot) > 0
-    face = None if face is None else np.asarray(face) > 0
-    n, t = paddle.shape
-    ev = _events(paddle, own, opponent, net, floor, timestep, merge_gap, robot, face)
+    contacts = contacts.as_bool()
+    arm = np.asarray(arm) > 0
+    n, t = contacts.paddle.shape
+    ev = _events(contacts, timestep, merge_gap)
     rows = np.arange(n)
     own_on, opp_on, floor_on = ev["own_on"], ev["opp_on"], ev["floor_on"]
     volley, legal, landing = ev["volley"], ev["legal"], ev["landing"]
@@ -469,17 +461,20 @@ def label_sensordata(
     robot, face = layout.robot_contacts(sensordata)
     # Positions of unstable episodes may be garbage; keep the labeller's arithmetic finite.
     position = np.nan_to_num(sensordata[..., layout.ball_position])
-    return label_outcomes(
+    contacts = BallContacts(
         ch(sensordata, "ball_paddle"),
         ch(sensordata, "ball_own"),
         ch(sensordata, "ball_opponent"),
         ch(sensordata, "ball_net"),
         ch(sensordata, "ball_floor"),
+        robot=robot,
+        face=face,
+    )
+    return label_outcomes(
+        contacts,
         arm,
         position,
         np.nan_to_num(distance, nan=np.inf),
-        robot=robot,
-        face=face,
         timestep=timestep,
         invalid=bad,
     )
