@@ -108,7 +108,8 @@ def upward_imports(edges: dict[tuple[str, str], int]) -> list[tuple[str, str]]:
 
 def mermaid(edges: dict[tuple[str, str], int]) -> str:
     """The folders as a Mermaid flowchart, top layer first, one arrow per importing pair."""
-    order = [name for layer in layers() for name in layer] + ["reps.benchmarks", "reps"]
+    order = ["tabletennis", *(name for layer in layers() for name in layer)]
+    order += ["reps.benchmarks", "reps"]  # the package root first: it imports reps.threads
     lines = ["```mermaid", "flowchart TD"]
     for name in order:
         lines.append(f'    {name.replace(".", "_")}["{name.removeprefix("tabletennis.")}/"]')

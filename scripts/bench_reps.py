@@ -21,18 +21,18 @@ thread (set before numpy loads); ``--profile`` adds the top functions of the lar
 
 from __future__ import annotations
 
+import argparse
+import cProfile
+import io
+import json
 import os
+import pstats
+import time
+from collections.abc import Callable
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-os.environ.setdefault("OMP_NUM_THREADS", "1")
+from reps.threads import limit_blas_threads
 
-import argparse  # noqa: E402
-import cProfile  # noqa: E402
-import io  # noqa: E402
-import json  # noqa: E402
-import pstats  # noqa: E402
-import time  # noqa: E402
-from collections.abc import Callable  # noqa: E402
+limit_blas_threads()  # before numpy loads
 
 import numpy as np  # noqa: E402
 

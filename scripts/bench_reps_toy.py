@@ -7,10 +7,6 @@ The update uses a random MDP with one-hot features; the reproduction runs end to
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
 import argparse
 import json
 import subprocess
@@ -19,11 +15,15 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+from reps.threads import limit_blas_threads
 
-from reps.benchmarks.toy import random_mdp, random_policies
-from reps.mdp import state_action_distribution
-from reps.model_based import model_based_update
+limit_blas_threads()  # before numpy loads
+
+import numpy as np  # noqa: E402
+
+from reps.benchmarks.toy import random_mdp, random_policies  # noqa: E402
+from reps.mdp import state_action_distribution  # noqa: E402
+from reps.model_based import model_based_update  # noqa: E402
 
 
 def bench_update(n_states: int, n_actions: int, epsilon: float, repeats: int) -> dict:

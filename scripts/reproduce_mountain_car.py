@@ -21,10 +21,11 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-# One BLAS thread per worker process: the runs already use every core, and oversubscribed
-# BLAS threads made a REPS update 15x slower (measured).
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+from reps.threads import limit_blas_threads
+
+# One BLAS thread per worker process, before numpy loads: the runs already use every core, and
+# oversubscribed BLAS threads made a REPS update 15x slower (measured).
+limit_blas_threads()
 
 import numpy as np  # noqa: E402
 

@@ -42,9 +42,9 @@ each with one ``LocalBackend`` of ``--threads`` simulation threads kept for all 
 
 from __future__ import annotations
 
-import os
+from reps.threads import limit_blas_threads
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # BLAS threads only contend with MuJoCo's
+limit_blas_threads()  # before numpy loads: BLAS threads only contend with MuJoCo's
 
 import argparse  # noqa: E402
 import functools  # noqa: E402

@@ -11,30 +11,31 @@ runs, each seeded by (seed, problem, method, chunk), so results do not depend on
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one process per core; no BLAS threads
-
 import argparse
 import json
+import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-import numpy as np
+from reps.threads import limit_blas_threads
 
-from reps.benchmarks.baselines import (
+limit_blas_threads()  # before numpy loads: one process per core, no BLAS threads
+
+import numpy as np  # noqa: E402
+
+from reps.benchmarks.baselines import (  # noqa: E402
     TUNED_PATH,
     GradientConfig,
     NaturalActorCritic,
     VanillaPolicyGradient,
     tuned_config,
 )
-from reps.benchmarks.learning_curves import learning_curves
-from reps.benchmarks.toy import double_chain, random_policies, single_chain, two_state
-from reps.mdp import optimal_average_reward
-from reps.policy_iteration import REPSLearner
+from reps.benchmarks.learning_curves import learning_curves  # noqa: E402
+from reps.benchmarks.toy import double_chain, random_policies, single_chain, two_state  # noqa: E402
+from reps.mdp import optimal_average_reward  # noqa: E402
+from reps.policy_iteration import REPSLearner  # noqa: E402
 
 PROBLEMS = {"two_state": two_state, "single_chain": single_chain, "double_chain": double_chain}
 METHODS = ("reps", "nac", "vanilla_pg")

@@ -9,16 +9,14 @@ setting per (problem, method) is recorded with every score, so the choice can be
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+# reproduce_toy defaults BLAS to one thread before it loads numpy
 from reproduce_toy import PROBLEMS, run_all  # noqa: E402
 
 LEARNING_RATES = [0.003, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0]

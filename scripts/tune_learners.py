@@ -19,16 +19,16 @@ for comparison, but its default stays the project's ε = 0.5 (its studied regime
 
 from __future__ import annotations
 
-import os
+import argparse
+import itertools
+import json
+import sys
+import time
+from pathlib import Path
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+from reps.threads import limit_blas_threads
 
-import argparse  # noqa: E402
-import itertools  # noqa: E402
-import json  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
+limit_blas_threads()  # before numpy loads
 
 import numpy as np  # noqa: E402
 

@@ -1,6 +1,8 @@
-"""Test-wide settings: one BLAS thread (MuJoCo threads need the 2 cores of CI)."""
+"""Test-wide settings: one BLAS thread (MuJoCo threads need the 2 cores of CI).
 
-import os
+Set here, before any test module imports numpy; subprocesses of the tests inherit it.
+"""
 
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+from reps.threads import limit_blas_threads
+
+limit_blas_threads()

@@ -6,12 +6,6 @@ plane; the primitive nearest to the ball returns it with probability 0.9, the ne
 deterministic function of the batch.
 """
 
-import os
-
-# Multi-threaded BLAS inside scipy's L-BFGS-B only contends on a busy machine (5x slower here);
-# effective when numpy is not yet imported (a tests/conftest.py would make it suite-wide).
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
 from dataclasses import dataclass  # noqa: E402
 
 import numpy as np  # noqa: E402

@@ -4,10 +4,6 @@ The Ray tests are skipped, with the reason, when ray is not importable (it is th
 extra; CI installs it). The address and error-message tests need no Ray.
 """
 
-import os
-
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # Ray workers inherit it
-
 import socket  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402

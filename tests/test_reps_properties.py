@@ -12,23 +12,19 @@ The examples are derandomised (``derandomize=True``): the same cases run on ever
 
 from __future__ import annotations
 
-import os
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, Phase, example, given, settings
+from hypothesis import strategies as st
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # BLAS threads only contend on 2 cores
-
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-from hypothesis import HealthCheck, Phase, example, given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
-
-from reps.benchmarks.toy import random_mdp  # noqa: E402
-from reps.contextual import contextual_reps  # noqa: E402
-from reps.dual import ETA_BOUNDS, contextual_dual, reps_dual  # noqa: E402
-from reps.mdp import TabularMDP  # noqa: E402
-from reps.model_based import model_based_update  # noqa: E402
-from reps.policy_iteration import solve_bellman_dual  # noqa: E402
-from reps.softmax import softmax_probabilities as gating_probabilities  # noqa: E402
-from tabletennis.policy.gating import reps_gating_update  # noqa: E402
+from reps.benchmarks.toy import random_mdp
+from reps.contextual import contextual_reps
+from reps.dual import ETA_BOUNDS, contextual_dual, reps_dual
+from reps.mdp import TabularMDP
+from reps.model_based import model_based_update
+from reps.policy_iteration import solve_bellman_dual
+from reps.softmax import softmax_probabilities as gating_probabilities
+from tabletennis.policy.gating import reps_gating_update
 
 #: Slack on KL ≤ ε at a reported optimum (the solver works in units of the returns and ends by
 #: raising η until KL ≤ ε, so the bound holds to rounding at any scale; the slack is margin).

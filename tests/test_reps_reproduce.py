@@ -1,5 +1,4 @@
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -10,14 +9,12 @@ SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "reproduce_toy.py"
 
 
 def _run(out, *extra):
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
     args = [sys.executable, str(SCRIPT), "--runs", "3", "--updates", "3", "--steps", "50"]
     return subprocess.run(
         [*args, "--workers", "1", "--out", str(out), *extra],
         check=False,
         capture_output=True,
         text=True,
-        env=env,
     )
 
 
