@@ -61,6 +61,7 @@ from tabletennis.runs.episodes import (
     stroke_window,
 )
 from tabletennis.runs.evaluation import BallSource, play_policy
+from tabletennis.runs.options import EpisodeDraw, EpisodeOptions
 from tabletennis.stimulus.prediction import predict_hitting_plane
 
 _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -102,11 +103,9 @@ class Rig:
             play_policy(
                 policy,
                 library,
-                episodes=n,
-                source=BallSource(),
-                seed_key=[seed, 99],
-                batch_size=n,
+                EpisodeDraw(BallSource(), n, [seed, 99]),
                 backend=self.backend,
+                options=EpisodeOptions(batch_size=n),
             )
 
     def close(self) -> None:
@@ -147,12 +146,9 @@ def pipeline(
     played = play_policy(
         policy,
         library,
-        episodes=episodes,
-        source=BallSource(),
-        seed_key=[seed],
-        batch_size=batch_size,
+        EpisodeDraw(BallSource(), episodes, [seed]),
         backend=backend,
-        full_horizon=full_horizon,
+        options=EpisodeOptions(batch_size=batch_size, full_horizon=full_horizon),
     )
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     own = backend is rig.threaded

@@ -30,6 +30,7 @@ from tabletennis.physics.simulator import BatchSimulator
 from tabletennis.policy.gating import initial_policy
 from tabletennis.primitives.library import default_library
 from tabletennis.runs.episodes import simulate_episodes
+from tabletennis.runs.options import EpisodeOptions
 from tabletennis.stimulus.source import BallSource
 
 FIELDS = ("episode", "label", "landing_point", "hit_time", "min_paddle_distance")
@@ -63,7 +64,7 @@ def play(args) -> dict[str, dict[str, np.ndarray]]:
                     chosen,
                     stimulus=incoming.stimulus,
                     simulator=sim,
-                    full_horizon=mode == "full",
+                    options=EpisodeOptions(full_horizon=mode == "full"),
                 )
                 seconds[mode] += time.perf_counter() - t0
                 steps[mode] += result.steps

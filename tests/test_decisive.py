@@ -28,6 +28,7 @@ from tabletennis.physics.simulator import BatchSimulator
 from tabletennis.policy.gating import initial_policy
 from tabletennis.primitives.library import default_library
 from tabletennis.runs.episodes import simulate_episodes
+from tabletennis.runs.options import EpisodeOptions
 from tabletennis.stimulus.launcher import launch
 
 
@@ -45,7 +46,7 @@ def case():
                 chosen,
                 stimulus=incoming.stimulus,
                 simulator=sim,
-                full_horizon=mode == "full",
+                options=EpisodeOptions(full_horizon=mode == "full"),
             )
             for mode in ("full", "decisive")
         }
@@ -91,7 +92,12 @@ def test_without_a_kept_flight_the_episodes_start_at_launch(case):
         out = simulate_episodes(library, incoming.balls, chosen, stimulus=bare, simulator=sim)
         # without the flight, strokes meet every ball at the plane: compare like with like
         full = simulate_episodes(
-            library, incoming.balls, chosen, stimulus=bare, simulator=sim, full_horizon=True
+            library,
+            incoming.balls,
+            chosen,
+            stimulus=bare,
+            simulator=sim,
+            options=EpisodeOptions(full_horizon=True),
         )
     np.testing.assert_array_equal(out.outcomes.label, full.outcomes.label)
     assert out.steps[0] > runs["decisive"].steps[0]
@@ -246,7 +252,7 @@ def test_decisive_agrees_with_the_full_horizon_under_the_identified_physics():
                 chosen,
                 stimulus=incoming.stimulus,
                 simulator=sim,
-                full_horizon=mode,
+                options=EpisodeOptions(full_horizon=mode),
             ).outcomes
             for mode in (True, False)
         )
