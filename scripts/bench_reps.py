@@ -51,6 +51,7 @@ from tabletennis.policy.features import AFFINE_COLUMNS, StimulusFeatures  # noqa
 from tabletennis.policy.gating import (  # noqa: E402
     reps_gating_update,
 )
+from tabletennis.policy.learner_settings import RepsSettings  # noqa: E402
 
 EPSILON = 0.5
 PRIMITIVES = (8, 4)  # primitive hitting points on an 8 x 4 grid: K = 32 like the default library
@@ -100,7 +101,9 @@ def contextual_case(n: int, grid: tuple[int, int], seed: int, repeats: int) -> d
     p = np.asarray(res.weights)
     t_fit, fit = best_cpu(lambda: fit_weighted_logistic(phi, actions, p, w0), repeats)
     t_step, _ = best_cpu(lambda: bounded_step(w0, fit, phi, EPSILON), repeats)
-    t_all, upd = best_cpu(lambda: reps_gating_update(w0, phi, actions, rewards, EPSILON), repeats)
+    t_all, upd = best_cpu(
+        lambda: reps_gating_update(w0, phi, actions, rewards, RepsSettings(EPSILON)), repeats
+    )
     return {
         "episodes": n,
         "features": phi.shape[1],
@@ -179,7 +182,7 @@ def main() -> None:
         big = bandit(max(args.episodes), grids[-1], args.seed)
         results["profile_update"] = profile(
             lambda: reps_gating_update(
-                big["weights"], big["phi"], big["actions"], big["rewards"], EPSILON
+                big["weights"], big["phi"], big["actions"], big["rewards"], RepsSettings(EPSILON)
             )
         )
         mdp = random_mdp(max(args.states), args.actions, seed=args.seed)

@@ -19,6 +19,7 @@ from tabletennis.policy.gating import (
     initial_policy,
     reps_gating_update,
 )
+from tabletennis.policy.learner_settings import RepsSettings
 
 
 @dataclass(frozen=True)
@@ -127,11 +128,11 @@ def test_update_skips_when_all_rewards_equal():
     lib = FakeLibrary()
     pol = initial_policy("uniform", lib)
     phi, a, _ = play(pol, lib, 50, 0)
-    up = reps_gating_update(pol.weights, phi, a, np.ones(50), 0.5)
+    up = reps_gating_update(pol.weights, phi, a, np.ones(50), RepsSettings(epsilon=0.5))
     assert up.skipped and up.reason == "all rewards equal"
     assert np.array_equal(up.weights, pol.weights)
     with pytest.raises(ValueError):
-        reps_gating_update(pol.weights, phi, a, np.zeros(50), -1.0)
+        reps_gating_update(pol.weights, phi, a, np.zeros(50), RepsSettings(epsilon=-1.0))
 
 
 @pytest.mark.parametrize("epsilon", [0.1, 0.5])
@@ -143,7 +144,7 @@ def test_reps_update_raises_expected_reward_within_kl_bound(epsilon):
     W = pol.weights
     for it in range(5):
         phi, a, r = play(pol.with_weights(W), lib, 300, 10 + it)
-        up = reps_gating_update(W, phi, a, r, epsilon)
+        up = reps_gating_update(W, phi, a, r, RepsSettings(epsilon=epsilon))
         assert not up.skipped
         assert up.reps_kl <= epsilon * (1 + 1e-3)
         # the bound holds for the fitted gating itself, not only for the sample weights
@@ -158,7 +159,7 @@ def test_unbounded_fit_overshoots_but_update_does_not():
     lib = FakeLibrary()
     pol = initial_policy("uniform", lib)
     phi, a, r = play(pol, lib, 60, 1)
-    up = reps_gating_update(pol.weights, phi, a, r, 0.1, l2=1e-4)
+    up = reps_gating_update(pol.weights, phi, a, r, RepsSettings(epsilon=0.1, l2=1e-4))
     assert up.fit_kl > 0.3  # the weighted fit alone would violate the bound several-fold
     assert up.gating_kl <= 0.1 and up.step < 1
 
@@ -167,8 +168,10 @@ def test_entropy_bound_limits_entropy_loss():
     lib = FakeLibrary()
     pol = initial_policy("uniform", lib)
     phi, a, r = play(pol, lib, 300, 2)
-    plain = reps_gating_update(pol.weights, phi, a, r, 1.0)
-    bounded = reps_gating_update(pol.weights, phi, a, r, 1.0, entropy_loss=0.05)
+    plain = reps_gating_update(pol.weights, phi, a, r, RepsSettings(epsilon=1.0))
+    bounded = reps_gating_update(
+        pol.weights, phi, a, r, RepsSettings(epsilon=1.0, entropy_loss=0.05)
+    )
     assert plain.entropy_before - plain.entropy_after > 0.05
     assert bounded.entropy_before - bounded.entropy_after <= 0.05 + 1e-12
     assert bounded.gating_kl <= 1.0
@@ -179,8 +182,8 @@ def test_importance_weighted_update_uses_sample_weights():
     pol = initial_policy("uniform", lib)
     phi, a, r = play(pol, lib, 200, 3)
     q = np.random.default_rng(0).uniform(0.5, 1.5, 200)
-    u1 = reps_gating_update(pol.weights, phi, a, r, 0.3)
-    u2 = reps_gating_update(pol.weights, phi, a, r, 0.3, sample_weights=q)
+    u1 = reps_gating_update(pol.weights, phi, a, r, RepsSettings(epsilon=0.3))
+    u2 = reps_gating_update(pol.weights, phi, a, r, RepsSettings(epsilon=0.3), sample_weights=q)
     assert not np.allclose(u1.weights, u2.weights)
     assert u2.gating_kl <= 0.3
 
@@ -194,8 +197,10 @@ def test_null_correction_cancels_the_sampling_noise_of_the_fit():
     a = pol.sample(stim, rng)
     r = (rng.random(300) < 0.3).astype(float)
     phi = pol.phi(stim)
-    plain = reps_gating_update(pol.weights, phi, a, r, 0.5)
-    null = reps_gating_update(pol.weights, phi, a, r, 0.5, null_correction=True)
+    plain = reps_gating_update(pol.weights, phi, a, r, RepsSettings(epsilon=0.5))
+    null = reps_gating_update(
+        pol.weights, phi, a, r, RepsSettings(epsilon=0.5, null_correction=True)
+    )
     # REPS still weights the samples by their (noise) rewards; the plain fit chases the drawn
     # primitives far beyond the bound, the corrected one moves 5x less
     assert plain.fit_kl > 0.5 and plain.gating_kl == pytest.approx(0.5, abs=1e-6)

@@ -10,6 +10,7 @@ from reps.dual import return_units
 from reps.softmax import fit_weighted_logistic
 from tabletennis.base.errors import UsageError
 from tabletennis.policy.gating import reps_gating_update
+from tabletennis.policy.learner_settings import RepsSettings
 
 
 def _data(n: int = 200, seed: int = 0):
@@ -70,7 +71,11 @@ def test_fit_rejects_negative_l2_and_out_of_range_actions():
 def test_gating_update_rejects_an_empty_batch_and_a_negative_l2():
     weights = np.zeros((3, 26))
     with pytest.raises(UsageError, match="no samples"):
-        reps_gating_update(weights, np.zeros((0, 26)), np.zeros(0, int), np.zeros(0), 0.5)
+        reps_gating_update(
+            weights, np.zeros((0, 26)), np.zeros(0, int), np.zeros(0), RepsSettings()
+        )
     phi = np.ones((4, 26))
     with pytest.raises(UsageError, match="l2 must be"):
-        reps_gating_update(weights, phi, np.arange(4) % 3, np.array([0, 1, 0, 1.0]), 0.5, l2=-1)
+        reps_gating_update(
+            weights, phi, np.arange(4) % 3, np.array([0, 1, 0, 1.0]), RepsSettings(l2=-1)
+        )

@@ -25,6 +25,7 @@ from reps.model_based import model_based_update
 from reps.policy_iteration import solve_bellman_dual
 from reps.softmax import softmax_probabilities as gating_probabilities
 from tabletennis.policy.gating import reps_gating_update
+from tabletennis.policy.learner_settings import RepsSettings
 
 #: Slack on KL ≤ ε at a reported optimum (the solver works in units of the returns and ends by
 #: raising η until KL ≤ ε, so the bound holds to rounding at any scale; the slack is margin).
@@ -257,7 +258,7 @@ def test_gating_update_never_exceeds_the_bound(seed, n, exponent, kind, epsilon)
         rewards = np.full(n, 10.0**exponent)
     else:
         rewards = rng.choice([-1, 1], n) * 10.0 ** rng.uniform(exponent - 12, exponent, n)
-    update = reps_gating_update(weights, phi, actions, rewards, epsilon)
+    update = reps_gating_update(weights, phi, actions, rewards, RepsSettings(epsilon=epsilon))
     assert np.all(np.isfinite(update.weights))
     probabilities = gating_probabilities(update.weights, phi)
     np.testing.assert_allclose(probabilities.sum(axis=1), 1.0)

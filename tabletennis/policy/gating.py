@@ -44,6 +44,7 @@ from tabletennis.base.files import atomic_write_text
 from tabletennis.base.schema import parse_json, require_array, require_mapping
 from tabletennis.physics.constants import HITTING_PLANE_X
 from tabletennis.policy.features import AFFINE_COLUMNS, StimulusFeatures
+from tabletennis.policy.learner_settings import RepsSettings
 from tabletennis.stimulus.types import Stimulus
 
 POLICY_FORMAT = "tabletennis-gating-policy"
@@ -86,19 +87,56 @@ class GatingUpdate:
     effective_samples: float
 
 
+def _skipped(
+    weights: np.ndarray,
+    entropy: float,
+    samples: int,
+    reason: str,
+    reps_kl: float = 0.0,
+    eta: float = float("nan"),
+) -> GatingUpdate:
+    """The ``GatingUpdate`` that keeps ``weights`` (mean entropy ``entropy`` on the stimuli)."""
+    return GatingUpdate(
+        weights=weights.copy(),
+        skipped=True,
+        reason=reason,
+        reps_kl=reps_kl,
+        eta=eta,
+        gating_kl=0.0,
+        entropy_before=entropy,
+        entropy_after=entropy,
+        step=0.0,
+        fit_kl=0.0,
+        effective_samples=float(samples),
+    )
+
+
+def _weighted_fit(
+    weights: np.ndarray,
+    phi: np.ndarray,
+    actions: np.ndarray,
+    p: np.ndarray,
+    sample_weights: np.ndarray | None,
+    settings: RepsSettings,
+) -> np.ndarray:
+    """The logistic fit of the gating to the REPS weights ``p`` (null-corrected if asked)."""
+    fit = fit_weighted_logistic(phi, actions, p, weights, l2=settings.l2)
+    if settings.null_correction:
+        q = np.ones(len(p)) if sample_weights is None else np.asarray(sample_weights, dtype=float)
+        fit = fit - fit_weighted_logistic(phi, actions, q, weights, l2=settings.l2) + weights
+    return fit
+
+
 def reps_gating_update(
     weights: np.ndarray,
     phi: np.ndarray,
     actions: np.ndarray,
     rewards: np.ndarray,
-    epsilon: float,
+    settings: RepsSettings,
     *,
     sample_weights: np.ndarray | None = None,
     constraint_phi: np.ndarray | None = None,
     baseline_features: np.ndarray | None = None,
-    l2: float = 1e-3,
-    entropy_loss: float | None = None,
-    null_correction: bool = False,
 ) -> GatingUpdate:
     """One KL-bounded REPS update of the gating W from (φ(s_n), a_n, R_n) samples.
 
@@ -107,69 +145,41 @@ def reps_gating_update(
         phi: stimulus features of the samples (N, D).
         actions: the primitives played (N,).
         rewards: the returns R_n (N,), e.g. 1 for a return and 0 otherwise.
-        epsilon: the KL bound ε > 0, for the sample weights and for the fitted gating.
+        settings: the KL bound ε (of the sample weights and of the fitted gating), the fit's L2,
+            the entropy bound and the null correction (``RepsSettings``; its ``reuse`` is the
+            training loop's, which passes the re-used samples' ``sample_weights``).
         sample_weights: optional importance weights q_n of the samples (re-used samples drawn
             under an older gating); uniform when None.
         constraint_phi: stimuli over which the gating's KL and entropy bounds are measured
             (default ``phi``).
         baseline_features: features of REPS's baseline V(s) = νᵀψ(s), (N, d) (default: the
             affine columns of ``phi``; the RBF columns make the dual slow to solve for no gain).
-        l2: L2 strength of the weighted logistic regression (towards the old W).
-        entropy_loss: when given, the mean entropy may drop by at most this many nats per
-            update (a remedy for premature convergence).
-        null_correction: subtract the fit to the unweighted samples (W ← W_old + fit(p) −
-            fit(q)): the fit of a policy to its own few samples moves it by itself (it
-            concentrates on the actions that happened to be drawn); the difference cancels that
-            sampling noise, so an update without reward information is exactly zero.
 
     Returns:
         A ``GatingUpdate``.
     """
-    if not epsilon > 0 or not np.isfinite(epsilon):
-        raise UsageError(f"epsilon must be a positive finite number, got {epsilon}")
-    if entropy_loss is not None and not entropy_loss >= 0:
-        raise UsageError(f"entropy_loss must be >= 0, got {entropy_loss}")
     rewards = np.asarray(rewards, dtype=float)
     actions = np.asarray(actions, dtype=np.int64)
     if not np.all(np.isfinite(rewards)):
         raise UsageError("rewards contain NaN or infinity")
     if len(rewards) == 0:
         raise UsageError("no samples: the batch of the gating update is empty")
-    if not (np.isfinite(l2) and l2 >= 0):
-        raise UsageError(f"l2 must be a finite number >= 0, got {l2}")
     cphi = phi if constraint_phi is None else constraint_phi
     log_old = log_softmax(cphi @ weights.T)
     h_old = mean_entropy(log_old)
-
-    def skip(reason: str, reps_kl: float = 0.0, eta: float = float("nan")) -> GatingUpdate:
-        return GatingUpdate(
-            weights=weights.copy(),
-            skipped=True,
-            reason=reason,
-            reps_kl=reps_kl,
-            eta=eta,
-            gating_kl=0.0,
-            entropy_before=h_old,
-            entropy_after=h_old,
-            step=0.0,
-            fit_kl=0.0,
-            effective_samples=float(len(rewards)),
-        )
-
     if np.ptp(rewards) == 0.0:
-        return skip("all rewards equal")
+        return _skipped(weights, h_old, len(rewards), "all rewards equal")
     baseline = phi[:, AFFINE_COLUMNS] if baseline_features is None else baseline_features
-    result = contextual_reps(rewards, baseline, epsilon, sample_weights=sample_weights)
+    result = contextual_reps(rewards, baseline, settings.epsilon, sample_weights=sample_weights)
     p = np.asarray(result.weights, dtype=float)
     if not getattr(result, "success", True) or not np.all(np.isfinite(p)) or p.sum() <= 0:
-        return skip("REPS dual failed", float(result.kl), float(result.eta))
-    fit = fit_weighted_logistic(phi, actions, p, weights, l2=l2)
-    if null_correction:
-        q = np.ones(len(p)) if sample_weights is None else np.asarray(sample_weights, dtype=float)
-        fit = fit - fit_weighted_logistic(phi, actions, q, weights, l2=l2) + weights
+        reps_kl, eta = float(result.kl), float(result.eta)
+        return _skipped(weights, h_old, len(rewards), "REPS dual failed", reps_kl, eta)
+    fit = _weighted_fit(weights, phi, actions, p, sample_weights, settings)
     fit_kl = mean_kl(log_softmax(cphi @ fit.T), log_old)
-    min_entropy = None if entropy_loss is None else h_old - entropy_loss
-    new, step = bounded_step(weights, fit, cphi, epsilon, min_entropy=min_entropy)
+    loss = settings.entropy_loss
+    min_entropy = None if loss is None else h_old - loss
+    new, step = bounded_step(weights, fit, cphi, settings.epsilon, min_entropy=min_entropy)
     log_new = log_softmax(cphi @ new.T)
     p_norm = p / p.sum()
     return GatingUpdate(

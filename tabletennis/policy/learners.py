@@ -29,15 +29,16 @@ training checkpoint holds it. The methods (``METHODS``):
   learned gating (``final_weights``); with the isotropic prior the first batch's bonus is the
   same for every primitive, so the first batch is played by the initial gating exactly.
 
-Meta-parameter defaults are the values chosen by ``scripts/tune_learners.py`` on the synthetic
-contextual bandit of the tests, recorded in ``tabletennis/policy/tuned_learners.json``
-(``tuned_default``).
+Each learner holds its settings (``tabletennis.policy.learner_settings``: one default and one
+check per meta-parameter; the defaults are the values chosen by ``scripts/tune_learners.py`` on
+the synthetic contextual bandit of the tests, recorded in
+``tabletennis/policy/tuned_learners.json``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
@@ -56,6 +57,13 @@ from tabletennis.base.defaults import TUNED_PATH as TUNED_PATH
 from tabletennis.base.defaults import tuned_default as tuned_default
 from tabletennis.base.errors import UsageError
 from tabletennis.policy.gating import GatingPolicy, reps_gating_update
+from tabletennis.policy.learner_settings import (
+    EnacSettings,
+    LinUcbSettings,
+    ReinforceSettings,
+    RepsSettings,
+    ThompsonSettings,
+)
 from tabletennis.stimulus.types import Stimulus
 
 State = dict[str, np.ndarray]
@@ -203,11 +211,8 @@ def _policy_change(old: np.ndarray, new: np.ndarray, phi: np.ndarray) -> dict[st
 class RepsLearner:
     """Contextual episodic REPS (``reps_gating_update``); stateless."""
 
-    epsilon: float = 0.5
-    l2: float = 1e-3
-    entropy_loss: float | None = None
-    null_correction: bool = False
-    name: str = "reps"
+    settings: RepsSettings = field(default_factory=RepsSettings)
+    name: ClassVar[str] = "reps"
 
     def initial_state(self, weights: np.ndarray) -> State:  # noqa: D102
         return {}
@@ -220,12 +225,9 @@ class RepsLearner:
             batch.phi,
             batch.actions,
             batch.rewards,
-            self.epsilon,
+            self.settings,
             sample_weights=batch.sample_weights,
             constraint_phi=batch.constraint_phi,
-            l2=self.l2,
-            entropy_loss=self.entropy_loss,
-            null_correction=self.null_correction,
         )
         diagnostics = {
             "kl": u.reps_kl,
@@ -265,15 +267,8 @@ def reinforce_update(
 class ReinforceLearner:
     """Episodic REINFORCE with the minimum-variance baseline and momentum; state: velocity."""
 
-    learning_rate: float
-    momentum: float = 0.0
-    name: str = "reinforce"
-
-    def __post_init__(self) -> None:
-        if not (self.learning_rate > 0 and np.isfinite(self.learning_rate)):
-            raise UsageError(f"learning rate must be > 0, got {self.learning_rate}")
-        if not 0.0 <= self.momentum < 1.0:
-            raise UsageError(f"momentum must be in [0, 1), got {self.momentum}")
+    settings: ReinforceSettings = field(default_factory=ReinforceSettings)
+    name: ClassVar[str] = "reinforce"
 
     def initial_state(self, weights: np.ndarray) -> State:  # noqa: D102
         return {"velocity": np.zeros_like(weights)}
@@ -282,7 +277,7 @@ class ReinforceLearner:
         self, weights: np.ndarray, state: State, batch: Batch, rng: np.random.Generator
     ) -> LearnerStep:
         new, velocity, norm = reinforce_update(
-            weights, state["velocity"], batch, self.learning_rate, self.momentum
+            weights, state["velocity"], batch, self.settings.learning_rate, self.settings.momentum
         )
         diagnostics = _policy_change(weights, new, batch.stimuli)
         diagnostics |= {
@@ -316,15 +311,16 @@ def enac_update(
 
 @dataclass(frozen=True)
 class EnacLearner:
-    """The episodic Natural Actor-Critic with the normalised natural step; stateless."""
+    """The episodic Natural Actor-Critic with the normalised natural step; stateless.
 
-    step_size: float
+    Attributes:
+        settings: the step size.
+        ridge: the ridge of eNAC's regression (its sampled Fisher estimate).
+    """
+
+    settings: EnacSettings = field(default_factory=EnacSettings)
     ridge: float = 1e-2
-    name: str = "enac"
-
-    def __post_init__(self) -> None:
-        if not (self.step_size > 0 and np.isfinite(self.step_size)):
-            raise UsageError(f"natural step size must be > 0, got {self.step_size}")
+    name: ClassVar[str] = "enac"
 
     def initial_state(self, weights: np.ndarray) -> State:  # noqa: D102
         return {}
@@ -337,7 +333,7 @@ class EnacLearner:
             diagnostics |= {"quadratic_kl": 0.0, "gradient_norm": 0.0, "step": 0.0}
             diagnostics |= {"skipped": True, "reason": "all rewards equal"}
             return LearnerStep(weights.copy(), {}, diagnostics)
-        new, quadratic_kl, norm = enac_update(weights, batch, self.step_size, self.ridge)
+        new, quadratic_kl, norm = enac_update(weights, batch, self.settings.step_size, self.ridge)
         diagnostics = _policy_change(weights, new, batch.stimuli)
         diagnostics |= {
             "quadratic_kl": quadratic_kl,
@@ -367,38 +363,22 @@ def _posterior_state(posterior: LinearPosterior) -> State:
 
 @dataclass(frozen=True)
 class ThompsonLearner:
-    """Linear Thompson sampling over the primitives; state: the posterior (A, b).
+    """Linear Thompson sampling over the primitives; state: the posterior (A, b)."""
 
-    Attributes:
-        temperature: τ of the played gating softmax(θ̃ φ / τ) (reward units).
-        prior_precision: λ of the prior θ_i ~ N(0, λ⁻¹ I).
-        noise_variance: σ² of the reward model.
-    """
-
-    temperature: float
-    prior_precision: float = 1.0
-    noise_variance: float = 0.25
-    name: str = "thompson"
-
-    def __post_init__(self) -> None:
-        for label, value in (
-            ("temperature", self.temperature),
-            ("prior precision", self.prior_precision),
-            ("noise variance", self.noise_variance),
-        ):
-            if not (value > 0 and np.isfinite(value)):
-                raise UsageError(f"Thompson {label} must be > 0, got {value}")
+    settings: ThompsonSettings = field(default_factory=ThompsonSettings)
+    name: ClassVar[str] = "thompson"
 
     def initial_state(self, weights: np.ndarray) -> State:  # noqa: D102
-        return _posterior_state(LinearPosterior.prior(np.zeros_like(weights), self.prior_precision))
+        prior = LinearPosterior.prior(np.zeros_like(weights), self.settings.prior_precision)
+        return _posterior_state(prior)
 
     def update(  # noqa: D102
         self, weights: np.ndarray, state: State, batch: Batch, rng: np.random.Generator
     ) -> LearnerStep:
         posterior = _posterior(state).update(
-            batch.phi, batch.actions, batch.rewards, self.noise_variance
+            batch.phi, batch.actions, batch.rewards, self.settings.noise_variance
         )
-        new = posterior.sample(rng) / self.temperature
+        new = posterior.sample(rng) / self.settings.temperature
         diagnostics = _policy_change(weights, new, batch.stimuli)
         mean_std = float(np.mean(posterior.predictive_std(batch.stimuli)))
         diagnostics |= {
@@ -410,7 +390,7 @@ class ThompsonLearner:
         return LearnerStep(new, _posterior_state(posterior), diagnostics)
 
     def final_weights(self, weights: np.ndarray, state: State) -> np.ndarray:  # noqa: D102
-        return _posterior(state).mean / self.temperature
+        return _posterior(state).mean / self.settings.temperature
 
     def behaviour(self, policy: GatingPolicy, state: State) -> GatingPolicy:  # noqa: D102
         return policy
@@ -418,40 +398,25 @@ class ThompsonLearner:
 
 @dataclass(frozen=True)
 class LinUcbLearner:
-    """LinUCB over the primitives, played as a softmax of the UCB scores; state: (A, b).
+    """LinUCB over the primitives, played as a softmax of the UCB scores; state: (A, b)."""
 
-    Attributes:
-        alpha: α, the width of the confidence bonus α √(φᵀ A_i⁻¹ φ) (reward units).
-        temperature: τ of the played softmax of the scores (reward units).
-        ridge: λ of A_i = λ I + Σ φ φᵀ (the reward noise variance is 1).
-    """
-
-    alpha: float
-    temperature: float
-    ridge: float = 1.0
-    name: str = "linucb"
-
-    def __post_init__(self) -> None:
-        if not (self.alpha >= 0 and np.isfinite(self.alpha)):
-            raise UsageError(f"LinUCB alpha must be >= 0, got {self.alpha}")
-        for label, value in (("temperature", self.temperature), ("ridge", self.ridge)):
-            if not (value > 0 and np.isfinite(value)):
-                raise UsageError(f"LinUCB {label} must be > 0, got {value}")
+    settings: LinUcbSettings = field(default_factory=LinUcbSettings)
+    name: ClassVar[str] = "linucb"
 
     def initial_state(self, weights: np.ndarray) -> State:  # noqa: D102
-        return _posterior_state(LinearPosterior.prior(np.zeros_like(weights), self.ridge))
+        return _posterior_state(LinearPosterior.prior(np.zeros_like(weights), self.settings.ridge))
 
     def behaviour(self, policy: GatingPolicy, state: State) -> BonusGating:
         """softmax(W φ + (α / τ) √(φᵀ A_i⁻¹ φ)), W = μ / τ (the initial W before any update)."""
         covariance = np.linalg.inv(state["precision"])
-        return BonusGating(policy, covariance, self.alpha / self.temperature)
+        return BonusGating(policy, covariance, self.settings.alpha / self.settings.temperature)
 
     def update(  # noqa: D102
         self, weights: np.ndarray, state: State, batch: Batch, rng: np.random.Generator
     ) -> LearnerStep:
         posterior = _posterior(state).update(batch.phi, batch.actions, batch.rewards, 1.0)
-        new = posterior.mean / self.temperature
-        scale = self.alpha / self.temperature
+        new = posterior.mean / self.settings.temperature
+        scale = self.settings.alpha / self.settings.temperature
         old_cov, new_cov = np.linalg.inv(state["precision"]), np.linalg.inv(posterior.precision)
         phi = batch.stimuli
         log_old = log_softmax(bonus_logits(phi, weights, old_cov, scale))
@@ -469,6 +434,16 @@ class LinUcbLearner:
 
     def final_weights(self, weights: np.ndarray, state: State) -> np.ndarray:  # noqa: D102
         return weights  # μ / τ after the first update: the gating without the bonus
+
+
+#: The learner of each method (``METHODS``), built from its settings.
+LEARNERS: dict[str, type] = {
+    "reps": RepsLearner,
+    "reinforce": ReinforceLearner,
+    "enac": EnacLearner,
+    "thompson": ThompsonLearner,
+    "linucb": LinUcbLearner,
+}
 
 
 def state_to_json(state: State) -> dict[str, list]:
