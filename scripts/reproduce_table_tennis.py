@@ -202,7 +202,9 @@ def run_job(job: dict) -> dict:
             "seconds": time.perf_counter() - t0,
         }
     out = Path(job["config"]["out"])
-    config = TrainingConfig(**job["config"], resume=(out / "checkpoint.json").exists())
+    config = TrainingConfig.from_flat(
+        job["config"] | {"resume": (out / "checkpoint.json").exists()}
+    )
     result = train(config, library=library, backend=_backend())
     train_seconds = time.perf_counter() - t0
     final = evaluate(

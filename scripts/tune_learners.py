@@ -12,8 +12,9 @@ The bandit is the one of ``tests/test_evaluation.py`` (``FakeLibrary``, ``FakeSo
 setting of a small grid trains ``--seeds`` runs of ``--iterations`` × ``--episodes`` from the
 uniform gating; its score is the mean success rate over all iterations of all runs (the area
 under the learning curve, as for Figure 1's baselines, ``scripts/tune_baselines.py``). The best
-setting per method is recorded with every score; ``TrainingConfig``'s defaults read the chosen
-values from that file (``tabletennis.policy.learners.tuned_default``). REPS's ε is scored too,
+setting per method is recorded with every score; the learners' settings
+(``tabletennis.policy.learner_settings``) read their defaults from that file
+(``tabletennis.base.defaults.tuned_default``). REPS's ε is scored too,
 for comparison, but its default stays the project's ε = 0.5 (its studied regime).
 """
 
@@ -38,6 +39,7 @@ from test_evaluation import FakeBackend, FakeLibrary, FakeSource  # noqa: E402
 
 from tabletennis.base.files import atomic_write_text  # noqa: E402
 from tabletennis.learning.training import TrainingConfig, train  # noqa: E402
+from tabletennis.policy.learner_settings import LEARNER_SETTINGS  # noqa: E402
 
 GRID: dict[str, dict[str, list[float]]] = {
     "reps": {"epsilon": [0.1, 0.3, 0.5, 1.0, 2.0]},
@@ -54,26 +56,13 @@ GRID: dict[str, dict[str, list[float]]] = {
         "ridge": [0.001, 0.01, 0.1, 1.0],
     },
 }
-#: TrainingConfig field of each tuned meta-parameter.
-FIELDS = {
-    ("reps", "epsilon"): "epsilon",
-    ("reinforce", "learning_rate"): "learning_rate",
-    ("reinforce", "momentum"): "momentum",
-    ("enac", "step_size"): "natural_step",
-    ("thompson", "temperature"): "thompson_temperature",
-    ("thompson", "prior_precision"): "prior_precision",
-    ("thompson", "noise_variance"): "noise_variance",
-    ("linucb", "alpha"): "linucb_alpha",
-    ("linucb", "temperature"): "linucb_temperature",
-    ("linucb", "ridge"): "linucb_ridge",
-}
 #: The settings of a record that its scores depend on (a partial re-tuning must share them).
 RECORD_SETTINGS = ("seeds", "iterations", "episodes_per_iteration", "seed", "init")
 
 
 def curves(method: str, setting: dict, args: argparse.Namespace) -> np.ndarray:
     """Success rate per iteration of every seed, (seeds, iterations)."""
-    fields = {FIELDS[(method, k)]: v for k, v in setting.items()}
+    settings = LEARNER_SETTINGS[method](**setting)
     out = []
     for s in range(args.seeds):
         config = TrainingConfig(
@@ -82,7 +71,7 @@ def curves(method: str, setting: dict, args: argparse.Namespace) -> np.ndarray:
             iterations=args.iterations,
             episodes_per_iteration=args.episodes,
             seed=args.seed + s,
-            **fields,
+            **{method: settings},
         )
         res = train(config, library=FakeLibrary(), backend=FakeBackend(), source=FakeSource())
         out.append([m["success_rate"] for m in res.metrics])

@@ -22,6 +22,7 @@ import pytest
 from tabletennis.learning.training import TrainingConfig, strip_timings, train
 from tabletennis.physics.simulator import BatchSimulator
 from tabletennis.policy.gating import initial_policy
+from tabletennis.policy.learner_settings import RepsSettings
 from tabletennis.primitives.library import default_library
 from tabletennis.runs.backends import LocalBackend
 from tabletennis.runs.evaluation import BallSource, evaluate
@@ -53,7 +54,7 @@ def test_training_on_the_simulator_is_identical_for_threads_and_chunks(library):
         episodes_per_iteration=8,
         batch_size=4,
         seed=3,
-        reuse=1,
+        reps=RepsSettings(reuse=1),
     )
     runs = []
     for threads, chunk in LAYOUTS:
@@ -98,8 +99,8 @@ import json, sys
 sys.path.insert(0, sys.argv[1])
 from test_evaluation import FakeBackend, FakeLibrary, FakeSource
 from tabletennis.learning.training import TrainingConfig, strip_timings, train
-config = TrainingConfig(init="uniform", iterations=3, episodes_per_iteration=400, seed=9,
-                        batch_size=200, reuse=1)
+config = TrainingConfig.from_flat(dict(init="uniform", iterations=3, episodes_per_iteration=400,
+                                        seed=9, batch_size=200, reuse=1))
 result = train(config, library=FakeLibrary(), backend=FakeBackend(), source=FakeSource())
 print(json.dumps({"metrics": strip_timings(result.metrics),
                   "weights": result.policy.weights.tolist()}))

@@ -29,7 +29,8 @@ import pytest
 from test_bad_input import ForkedCli
 
 from tabletennis.cli.train import config_from_args
-from tabletennis.learning.training import TIMING_KEYS, _read_checkpoint
+from tabletennis.learning.checkpoints import read_checkpoint
+from tabletennis.learning.training import TIMING_KEYS
 from tabletennis.policy.gating import GatingPolicy
 
 #: Run in the fork server: children train on the synthetic bandit instead of the simulator.
@@ -75,7 +76,7 @@ def check_checkpoint_files(out: Path, argv: list[str]) -> int:
     done = 0
     if (out / "checkpoint.json").exists():
         config = config_from_args(build_parser().parse_args(argv))
-        state = _read_checkpoint(out, config)  # what --resume reads
+        state = read_checkpoint(out, config)  # what --resume reads
         done = state.iteration
         assert [m["iteration"] for m in state.metrics] == list(range(done))
         if done:  # the checkpoint written before the first iteration only marks the run

@@ -3,6 +3,7 @@ improves the expected reward, keeps its own step rule, is deterministic for a se
 from its checkpoint (its state included)."""
 
 import json
+from dataclasses import asdict
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from reps.policy_gradient import reinforce_gradient
 from reps.softmax import log_softmax
 from tabletennis.learning.training import TrainingConfig, strip_timings, train
 from tabletennis.policy.gating import initial_policy
+from tabletennis.policy.learner_settings import LinUcbSettings, ReinforceSettings, RepsSettings
 from tabletennis.policy.learners import (
     METHODS,
     TUNED_PATH,
@@ -22,6 +24,7 @@ from tabletennis.policy.learners import (
     ReinforceLearner,
     tuned_default,
 )
+from tabletennis.runs.options import DEFAULT_OPTIONS
 
 ITERATIONS = 6
 EPISODES = 300
@@ -71,7 +74,8 @@ def test_reinforce_step_is_learning_rate_times_gradient_plus_momentum():
     r = rng.random(50)
     logp = log_softmax(phi @ W.T)[np.arange(50), a]
     v = rng.normal(size=(3, 4))
-    step = ReinforceLearner(2.0, 0.5).update(W, {"velocity": v}, Batch(phi, a, r, logp), rng)
+    learner = ReinforceLearner(ReinforceSettings(learning_rate=2.0, momentum=0.5))
+    step = learner.update(W, {"velocity": v}, Batch(phi, a, r, logp), rng)
     g = reinforce_gradient(W, phi, a, r).direction
     np.testing.assert_allclose(step.weights, W + 0.5 * v + 2.0 * g)
     np.testing.assert_allclose(step.state["velocity"], 0.5 * v + 2.0 * g)
@@ -84,19 +88,17 @@ class RecordingBackend(FakeBackend):
         super().__init__()
         self.played = []
 
-    def play_batches(self, library, batches, *, generalize=True, full_horizon=False, progress=None):
-        out = super().play_batches(
-            library, batches, generalize=generalize, full_horizon=full_horizon
-        )
+    def play_batches(self, library, batches, *, options=DEFAULT_OPTIONS, progress=None):
+        out = super().play_batches(library, batches, options=options)
         self.played += [
             (b.stimulus, b.indices, o.reward) for b, o in zip(batches, out, strict=True)
         ]
         return out
 
 
-BAYES = {  # (temperature, prior precision, noise variance) of each posterior learner's config
-    "thompson": ("thompson_temperature", "prior_precision", "noise_variance"),
-    "linucb": ("linucb_temperature", "linucb_ridge", None),  # LinUCB's noise variance is 1
+BAYES = {  # (temperature, prior precision, noise variance) of each posterior learner's settings
+    "thompson": ("temperature", "prior_precision", "noise_variance"),
+    "linucb": ("temperature", "ridge", None),  # LinUCB's noise variance is 1
 }
 
 
@@ -108,7 +110,7 @@ def test_posterior_is_the_regression_on_every_played_sample(tmp_path, method):
         method=method, init="uniform", iterations=3, episodes_per_iteration=200, seed=7,
         out=str(tmp_path / "ts"),
     )  # fmt: skip
-    temperature, precision, noise = (getattr(cfg, k) if k else 1.0 for k in BAYES[method])
+    temperature, precision, noise = (getattr(cfg.settings, k) if k else 1.0 for k in BAYES[method])
     backend = RecordingBackend()
     res = train(cfg, library=FakeLibrary(), backend=backend, source=FakeSource())
     doc = json.loads((tmp_path / "ts" / "checkpoint.json").read_text())
@@ -133,7 +135,7 @@ def test_linucb_plays_the_softmax_of_its_upper_confidence_scores():
     balls = FakeSource().draw(0, 300, rng).balls
     stimulus = FakeBalls(balls.position, balls.velocity, balls.valid, balls.luck)
     start = initial_policy("distance", lib, temperature=0.05)
-    learner = LinUcbLearner(alpha=0.7, temperature=0.2, ridge=0.5)
+    learner = LinUcbLearner(LinUcbSettings(alpha=0.7, temperature=0.2, ridge=0.5))
     state = learner.initial_state(start.weights)
     np.testing.assert_allclose(  # the prior's bonus is the same for every primitive
         learner.behaviour(start, state).probabilities(stimulus), start.probabilities(stimulus)
@@ -186,18 +188,18 @@ def test_seeded_runs_are_identical_and_resume_restores_the_learner_state(tmp_pat
 def test_identity_holds_the_meta_parameters_of_the_learner_in_use_only():
     reps, enac = TrainingConfig().identity(), TrainingConfig(method="enac").identity()
     assert reps["method"] == "reps" and "learning_rate" not in reps and "natural_step" not in reps
-    assert enac["natural_step"] == TrainingConfig().natural_step and "momentum" not in enac
+    assert enac["natural_step"] == TrainingConfig().enac.step_size and "momentum" not in enac
 
 
 def test_remedies_are_reps_only_and_meta_parameters_are_checked():
     with pytest.raises(ValueError, match="REPS remedies"):
-        TrainingConfig(method="enac", reuse=1)
+        TrainingConfig(method="enac", reps=RepsSettings(reuse=1))
     with pytest.raises(ValueError, match="unknown method"):
         TrainingConfig(method="sarsa")
     with pytest.raises(ValueError, match="momentum"):
-        TrainingConfig(method="reinforce", momentum=1.0)
+        TrainingConfig.from_flat({"method": "reinforce", "momentum": 1.0})
     with pytest.raises(ValueError, match="LinUCB alpha"):
-        TrainingConfig(method="linucb", linucb_alpha=-1.0)
+        TrainingConfig.from_flat({"method": "linucb", "linucb_alpha": -1.0})
 
 
 def test_tuned_defaults_are_the_best_scored_settings_of_the_record():
@@ -206,9 +208,6 @@ def test_tuned_defaults_are_the_best_scored_settings_of_the_record():
         best = max(entries, key=lambda e: e["score"])
         assert record["chosen"][method] == best
     config = TrainingConfig()
-    assert config.learning_rate == record["chosen"]["reinforce"]["learning_rate"]
-    assert config.natural_step == record["chosen"]["enac"]["step_size"]
-    assert config.thompson_temperature == record["chosen"]["thompson"]["temperature"]
-    assert config.linucb_alpha == record["chosen"]["linucb"]["alpha"]
-    assert config.linucb_temperature == record["chosen"]["linucb"]["temperature"]
-    assert config.linucb_ridge == record["chosen"]["linucb"]["ridge"]
+    for method in ("reinforce", "enac", "thompson", "linucb"):
+        settings = asdict(getattr(config, method))
+        assert settings == {k: record["chosen"][method][k] for k in settings}, method

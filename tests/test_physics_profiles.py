@@ -174,7 +174,8 @@ def test_profiles_are_json_describable():
 
 
 def test_resume_under_another_profile_is_refused(tmp_path):
-    from tabletennis.learning.training import CHECKPOINT_VERSION, TrainingConfig, _read_checkpoint
+    from tabletennis.learning.checkpoints import CHECKPOINT_VERSION, read_checkpoint
+    from tabletennis.learning.config import TrainingConfig
 
     ittf = TrainingConfig(out=str(tmp_path), physics="ittf")
     doc = {
@@ -184,11 +185,11 @@ def test_resume_under_another_profile_is_refused(tmp_path):
     }
     (tmp_path / "checkpoint.json").write_text(json.dumps(doc))
     with pytest.raises(UsageError, match=r"physics \(run: 'ittf', now: 'sysid'\)"):
-        _read_checkpoint(tmp_path, TrainingConfig(out=str(tmp_path), physics="sysid"))
+        read_checkpoint(tmp_path, TrainingConfig(out=str(tmp_path), physics="sysid"))
     legacy = dict(doc, config={k: v for k, v in ittf.identity().items() if k != "physics"})
     (tmp_path / "checkpoint.json").write_text(json.dumps(legacy))
     with pytest.raises(UsageError, match=r"physics \(run: 'ittf'"):  # old files: ittf
-        _read_checkpoint(tmp_path, TrainingConfig(out=str(tmp_path), physics="sysid"))
+        read_checkpoint(tmp_path, TrainingConfig(out=str(tmp_path), physics="sysid"))
     with pytest.raises(UsageError, match="unknown physics profile"):
         TrainingConfig(physics="moon")
 

@@ -135,9 +135,9 @@ def test_method_and_its_meta_parameters_come_from_the_config_fields():
     parser = cli.build_parser()
     args = parser.parse_args(["train", "--out", "x", "--method", "enac", "--natural-step", "0.3"])
     config = train_command.config_from_args(args)
-    assert config.method == "enac" and config.natural_step == 0.3 and config.title == "enac"
+    assert config.method == "enac" and config.enac.step_size == 0.3 and config.title == "enac"
     default = train_command.config_from_args(parser.parse_args(["train", "--out", "x"]))
-    assert default.method == "reps" and default.learning_rate == TrainingConfig().learning_rate
+    assert default.method == "reps" and default.reinforce == TrainingConfig().reinforce
 
 
 def test_every_shared_option_reaches_the_training_config(tmp_path):
@@ -149,6 +149,6 @@ def test_every_shared_option_reaches_the_training_config(tmp_path):
     argv += ["--seed", "3", "--launcher", "rally", "--no-generalize", "--epsilon", "0.3"]
     config = config_from_args(parser.parse_args(argv))
     assert (config.physics, config.full_horizon, config.seed) == ("sysid", True, 3)
-    assert (config.launcher, config.generalize, config.epsilon) == ("rally", False, 0.3)
+    assert (config.launcher, config.generalize, config.reps.epsilon) == ("rally", False, 0.3)
     default = config_from_args(parser.parse_args(["train", "--out", str(tmp_path / "b")]))
     assert (default.physics, default.full_horizon, default.generalize) == ("ittf", False, True)

@@ -17,7 +17,10 @@ def run(tmp_path=None, name="run", **kw):
     if tmp_path is not None:
         cfg["out"] = str(tmp_path / name)
     return train(
-        TrainingConfig(**cfg), library=FakeLibrary(), backend=FakeBackend(), source=FakeSource()
+        TrainingConfig.from_flat(cfg),
+        library=FakeLibrary(),
+        backend=FakeBackend(),
+        source=FakeSource(),
     )
 
 
@@ -72,12 +75,12 @@ def test_resume_after_sigkill_mid_run(tmp_path):
         sys.path.insert(0, {str(__import__("pathlib").Path(__file__).parent)!r})
         from test_training import run
         import tabletennis.learning.training as t
-        real = t._write_checkpoint
+        real = t.write_checkpoint
         def write(out, config, state, inputs):
             real(out, config, state, inputs)
             if state.iteration == 2:
                 os.kill(os.getpid(), signal.SIGKILL)
-        t._write_checkpoint = write
+        t.write_checkpoint = write
         import pathlib
         run(pathlib.Path({str(tmp_path)!r}), "killed", iterations=4)
         """
@@ -95,7 +98,7 @@ def test_resume_after_sigkill_mid_run(tmp_path):
 def test_config_validation():
     for bad in (dict(epsilon=0.0), dict(epsilon=-1), dict(iterations=0), dict(reuse=-1)):
         with pytest.raises(ValueError):
-            TrainingConfig(**bad)
+            TrainingConfig.from_flat(bad)
 
 
 @pytest.mark.slow

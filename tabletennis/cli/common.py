@@ -130,31 +130,38 @@ _CHECKED = {
 }
 
 
-def _config_options(config: type) -> list[tuple[dataclasses.Field, dict]]:
-    return [(f, f.metadata[OPTION]) for f in dataclasses.fields(config) if OPTION in f.metadata]
+def _config_options(config: type) -> list[tuple[str, dataclasses.Field, dict]]:
+    """(name, field, option) of every field of the dataclass ``config`` that declares an option.
+
+    A config that nests others names its options, theirs included, by its ``flat_fields()``
+    (``TrainingConfig``: the learners' settings); any other by its own fields.
+    """
+    flat = getattr(config, "flat_fields", None)
+    named = flat() if flat else {f.name: f for f in dataclasses.fields(config)}
+    return [(name, f, f.metadata[OPTION]) for name, f in named.items() if OPTION in f.metadata]
 
 
 def add_config_arguments(parser: argparse.ArgumentParser, config: type) -> None:
     """Add a ``--flag`` for every field of the dataclass ``config`` that declares an option.
 
-    The flag is the field's name with dashes; its default, type and help come from the field
-    (``tabletennis.base.options.option``), so they are stated once. Booleans become switches. An
-    option not given parses as None (the help still names the field's default), so
+    The flag is the field's (flat) name with dashes; its default, type and help come from the
+    field (``tabletennis.base.options.option``), so they are stated once. Booleans become
+    switches. An option not given parses as None (the help still names the field's default), so
     ``config_kwargs`` can tell the options given explicitly from the defaults.
     """
-    for f, spec in _config_options(config):
+    for name, f, spec in _config_options(config):
         kind = spec["kind"] or _SIMPLE_TYPES[str(f.type)]
-        flag = "--" + f.name.replace("_", "-")
+        flag = "--" + name.replace("_", "-")
         if kind is bool:
             parser.add_argument(
-                flag, action="store_true", dest=f.name, default=None, help=spec["help"]
+                flag, action="store_true", dest=name, default=None, help=spec["help"]
             )
             continue
         default = f.default
         default_text = "none" if default is None else f"{default:g}" if kind is float else default
         parser.add_argument(
             flag,
-            dest=f.name,
+            dest=name,
             type=_CHECKED.get((kind, spec["check"]), kind),
             default=None,
             metavar=spec["metavar"],
@@ -164,11 +171,11 @@ def add_config_arguments(parser: argparse.ArgumentParser, config: type) -> None:
 
 
 def config_kwargs(config: type, args: argparse.Namespace) -> dict[str, Any]:
-    """The options ``add_config_arguments(parser, config)`` added that were given, by field name.
+    """The options ``add_config_arguments(parser, config)`` added that were given, by (flat) name.
 
-    An option not given is left out (``config(**kwargs)`` then takes the field's default).
+    An option not given is left out (the config then takes the field's default).
     """
-    values = {f.name: getattr(args, f.name) for f, _ in _config_options(config)}
+    values = {name: getattr(args, name) for name, _, _ in _config_options(config)}
     return {name: value for name, value in values.items() if value is not None}
 
 

@@ -52,7 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def given_options(args: argparse.Namespace) -> dict:
-    """The ``TrainingConfig`` fields that the command line gave explicitly."""
+    """The ``TrainingConfig`` options that the command line gave explicitly, by flat name."""
     given = config_kwargs(TrainingConfig, args)
     if args.physics is not None:
         given["physics"] = args.physics
@@ -74,10 +74,10 @@ def given_options(args: argparse.Namespace) -> dict:
 def config_from_args(args: argparse.Namespace) -> TrainingConfig:
     """The ``TrainingConfig`` of the parsed arguments (with ``--resume``: the run's own)."""
     if args.resume:
-        from tabletennis.learning.training import resume_config
+        from tabletennis.learning.checkpoints import resume_config
 
         return resume_config(args.out, given_options(args))
-    return TrainingConfig(**given_options(args), out=str(args.out))
+    return TrainingConfig.from_flat(given_options(args) | {"out": str(args.out)})
 
 
 def run(args: argparse.Namespace) -> int:
@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
         "init": result.initial_policy.name,
         "iterations": len(m),
         "episodes_per_iteration": config.episodes_per_iteration,
-        "epsilon": config.epsilon,
+        "epsilon": config.reps.epsilon,
         "initial_success_rate": m[0]["success_rate"],
         "final_success_rate": m[-1]["success_rate"],
         "final_ci95": m[-1]["ci95"],

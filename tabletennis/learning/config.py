@@ -1,41 +1,89 @@
 """The configuration of a training run, ``TrainingConfig``: light enough for the command line.
 
-The command line builds the ``train`` options from the fields of ``TrainingConfig``
-(``tabletennis.base.options.option``), so this module imports nothing of the simulator: its defaults
-come from ``tabletennis.base.defaults`` and ``tabletennis.physics.profiles``, and the learners
-(``tabletennis.policy.learners``, which need NumPy's and SciPy's numerics) are imported only when
-a configuration is built (``TrainingConfig.learner``). ``tabletennis.learning.training`` runs it and
-re-exports it.
+``TrainingConfig`` holds the run's own options and one settings value per learner
+(``tabletennis.policy.learner_settings``, each setting with its one default and check). Its flat
+form (``flat``, ``from_flat``) names every option once, the learners' settings among the run's:
+it is what a checkpoint stores and what the ``train`` options are (their flags, defaults and
+help come from the fields' ``tabletennis.base.options.option``). This module imports nothing of
+the simulator: its defaults come from ``tabletennis.base.defaults``, the learner settings and
+``tabletennis.physics.profiles``, and the learners (``tabletennis.policy.learners``, which need
+NumPy's and SciPy's numerics) are imported only when one is built (``TrainingConfig.learner``).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from collections.abc import Mapping
+from dataclasses import Field, asdict, dataclass, field, fields
 from typing import TYPE_CHECKING, Any
 
-from tabletennis.base.defaults import (
-    DEFAULT_BATCH_SIZE,
-    DEFAULT_TEMPERATURE,
-    METHODS,
-    tuned_default,
-)
+from tabletennis.base.defaults import DEFAULT_BATCH_SIZE, DEFAULT_TEMPERATURE, METHODS
 from tabletennis.base.errors import UsageError
 from tabletennis.base.options import option
 from tabletennis.physics.profiles import DEFAULT_PROFILE, PROFILES
+from tabletennis.policy.learner_settings import (
+    LEARNER_SETTINGS,
+    EnacSettings,
+    LinUcbSettings,
+    ReinforceSettings,
+    RepsSettings,
+    ThompsonSettings,
+)
 
 if TYPE_CHECKING:
     from tabletennis.policy.learners import Learner
 
-#: The ``TrainingConfig`` meta-parameters of each learner other than REPS.
-LEARNER_FIELDS = {
-    "reinforce": ("learning_rate", "momentum"),
-    "enac": ("natural_step",),
-    "thompson": ("thompson_temperature", "prior_precision", "noise_variance"),
-    "linucb": ("linucb_alpha", "linucb_temperature", "linucb_ridge"),
-}
 #: Options a resumed run may change: how far it goes and what it records on the way.
 RESUMABLE_CHANGES = ("iterations", "record_every", "record_episodes")
+#: The flat names of the learner settings that are not the field's own (method, field): name.
+FLAT_NAMES = {
+    ("enac", "step_size"): "natural_step",
+    ("thompson", "temperature"): "thompson_temperature",
+    ("linucb", "alpha"): "linucb_alpha",
+    ("linucb", "temperature"): "linucb_temperature",
+    ("linucb", "ridge"): "linucb_ridge",
+}
+#: The flat form's names in the order a checkpoint stores them and ``train --help`` lists them.
+FLAT_ORDER = (
+    "method",
+    "init",
+    "iterations",
+    "episodes_per_iteration",
+    "epsilon",
+    "out",
+    "seed",
+    "temperature",
+    "launcher",
+    "balls_file",
+    "library_file",
+    "physics",
+    "l2",
+    "entropy_loss",
+    "reuse",
+    "null_correction",
+    "batch_size",
+    "generalize",
+    "full_horizon",
+    "record_every",
+    "record_episodes",
+    "resume",
+    "learning_rate",
+    "momentum",
+    "natural_step",
+    "thompson_temperature",
+    "prior_precision",
+    "noise_variance",
+    "linucb_alpha",
+    "linucb_temperature",
+    "linucb_ridge",
+)
+
+
+def learner_names(method: str) -> dict[str, str]:
+    """The flat name of each of the settings of ``method``, by field name."""
+    return {
+        f.name: FLAT_NAMES.get((method, f.name), f.name) for f in fields(LEARNER_SETTINGS[method])
+    }
 
 
 @dataclass(frozen=True)
@@ -47,7 +95,6 @@ class TrainingConfig:
         init: initial gating: 'uniform', 'distance' or a policy file.
         iterations: number of REPS iterations K.
         episodes_per_iteration: episodes M per iteration.
-        epsilon: KL bound ε of every update.
         out: output folder (None: keep nothing on disk).
         seed: run seed.
         temperature: temperature of the 'distance' prior (m²).
@@ -55,11 +102,6 @@ class TrainingConfig:
         balls_file: ball-state file to train on instead of the launcher (file order).
         library_file: primitive library file (None: the default library of ``physics``).
         physics: the physics profile of every episode (``tabletennis.physics.profiles``).
-        l2: L2 strength of the weighted logistic regression.
-        entropy_loss: remedy: maximum loss of mean entropy per update (nats); None for plain REPS.
-        reuse: remedy: re-use the samples of this many previous iterations (importance weights).
-        null_correction: remedy: cancel the sampling noise of the weighted fit (see
-            ``reps_gating_update``).
         batch_size: episodes per batch.
         generalize: adapt the chosen primitive to the predicted ball.
         full_horizon: simulate every episode's whole horizon in the full scene (the reference)
@@ -67,18 +109,11 @@ class TrainingConfig:
         record_every: record episodes into out/recordings every this many iterations (0: never).
         record_episodes: episodes per recording.
         resume: continue the run found in ``out``.
-        learning_rate: REINFORCE's step size α.
-        momentum: REINFORCE's momentum β.
-        natural_step: eNAC's normalised step η (½ δᵀ F δ = η²/2).
-        thompson_temperature: τ of the Thompson gating softmax(θ̃ φ / τ).
-        prior_precision: λ of the Thompson prior N(0, λ⁻¹ I).
-        noise_variance: σ² of the Thompson reward model.
-        linucb_alpha: α of the LinUCB bonus α √(φᵀ A⁻¹ φ).
-        linucb_temperature: τ of the played LinUCB gating softmax(UCB score / τ).
-        linucb_ridge: λ of LinUCB's A = λ I + Σ φ φᵀ.
-
-    The learners' meta-parameter defaults are ``tuned_default`` values, chosen by
-    ``scripts/tune_learners.py`` and recorded in ``tabletennis/policy/tuned_learners.json``.
+        reps: REPS's settings: ε, the fit's L2 and the remedies (which only REPS may use).
+        reinforce: REINFORCE's settings.
+        enac: eNAC's settings.
+        thompson: Thompson sampling's settings.
+        linucb: LinUCB's settings.
     """
 
     method: str = field(
@@ -93,7 +128,6 @@ class TrainingConfig:
     episodes_per_iteration: int = field(
         default=400, metadata=option("episodes per iteration", check="positive")
     )
-    epsilon: float = field(default=0.5, metadata=option("KL bound (> 0)", check="positive"))
     out: str | None = None
     seed: int = 0
     temperature: float = field(
@@ -104,32 +138,6 @@ class TrainingConfig:
     balls_file: str | None = None
     library_file: str | None = None
     physics: str = DEFAULT_PROFILE
-    l2: float = field(
-        default=1e-3, metadata=option("L2 of the logistic regression", check="non-negative")
-    )
-    entropy_loss: float | None = field(
-        default=None,
-        metadata=option(
-            "remedy: the gating's mean entropy may fall by at most NATS per update",
-            check="non-negative",
-            metavar="NATS",
-            kind=float,
-        ),
-    )
-    reuse: int = field(
-        default=0,
-        metadata=option(
-            "remedy: re-use the samples of the K previous iterations (importance weights)",
-            check="non-negative",
-            metavar="K",
-        ),
-    )
-    null_correction: bool = field(
-        default=False,
-        metadata=option(
-            "remedy: subtract the fit to the unweighted samples (cancels its sampling noise)"
-        ),
-    )
     batch_size: int = field(
         default=DEFAULT_BATCH_SIZE, metadata=option("episodes per batch", check="positive")
     )
@@ -145,120 +153,106 @@ class TrainingConfig:
     )
     record_episodes: int = 4
     resume: bool = False
-    learning_rate: float = field(
-        default=tuned_default("reinforce", "learning_rate"),
-        metadata=option("reinforce: step size", check="positive"),
-    )
-    momentum: float = field(
-        default=tuned_default("reinforce", "momentum"),
-        metadata=option("reinforce: momentum in [0, 1)", check="non-negative"),
-    )
-    natural_step: float = field(
-        default=tuned_default("enac", "step_size"),
-        metadata=option("enac: normalised natural step (1/2 dFd = step^2/2)", check="positive"),
-    )
-    thompson_temperature: float = field(
-        default=tuned_default("thompson", "temperature"),
-        metadata=option("thompson: temperature of the played gating", check="positive"),
-    )
-    prior_precision: float = field(
-        default=tuned_default("thompson", "prior_precision"),
-        metadata=option("thompson: prior precision", check="positive"),
-    )
-    noise_variance: float = field(
-        default=tuned_default("thompson", "noise_variance"),
-        metadata=option("thompson: reward noise variance", check="positive"),
-    )
-    linucb_alpha: float = field(
-        default=tuned_default("linucb", "alpha"),
-        metadata=option("linucb: width of the confidence bonus", check="non-negative"),
-    )
-    linucb_temperature: float = field(
-        default=tuned_default("linucb", "temperature"),
-        metadata=option("linucb: temperature of the softmax of the UCB scores", check="positive"),
-    )
-    linucb_ridge: float = field(
-        default=tuned_default("linucb", "ridge"),
-        metadata=option("linucb: ridge of the per-primitive regression", check="positive"),
-    )
+    reps: RepsSettings = field(default_factory=RepsSettings)
+    reinforce: ReinforceSettings = field(default_factory=ReinforceSettings)
+    enac: EnacSettings = field(default_factory=EnacSettings)
+    thompson: ThompsonSettings = field(default_factory=ThompsonSettings)
+    linucb: LinUcbSettings = field(default_factory=LinUcbSettings)
 
     def __post_init__(self) -> None:
-        if not (self.epsilon > 0 and math.isfinite(self.epsilon)):
-            raise UsageError(f"epsilon must be a positive finite number, got {self.epsilon}")
         for name in ("iterations", "episodes_per_iteration", "batch_size", "record_episodes"):
             if int(getattr(self, name)) <= 0:
                 raise UsageError(f"{name} must be a positive integer, got {getattr(self, name)}")
-        if self.reuse < 0 or self.record_every < 0:
-            raise UsageError("reuse and record_every must be >= 0")
-        if self.entropy_loss is not None and not self.entropy_loss >= 0:
-            raise UsageError(f"entropy_loss must be >= 0, got {self.entropy_loss}")
+        if self.record_every < 0:
+            raise UsageError(f"record_every must be >= 0, got {self.record_every}")
         if not (self.temperature > 0 and math.isfinite(self.temperature)):
             raise UsageError(f"temperature must be positive and finite, got {self.temperature}")
-        if self.l2 < 0:
-            raise UsageError(f"l2 must be >= 0, got {self.l2}")
         if self.physics not in PROFILES:
             raise UsageError(
                 f"unknown physics profile {self.physics!r}; known: {', '.join(PROFILES)}"
             )
         if self.method not in METHODS:
             raise UsageError(f"unknown method {self.method!r}; choose from {', '.join(METHODS)}")
-        if self.method != "reps" and self.label != "plain":
+        if self.method != "reps" and self.reps.label != "plain":
             raise UsageError("entropy_loss, reuse and null_correction are REPS remedies")
-        self.learner()  # validates the learner's meta-parameters
+
+    @classmethod
+    def flat_fields(cls) -> dict[str, Field]:
+        """Every field of the flat form by its flat name (the learners' settings' fields too)."""
+        named: dict[str, Field] = {}
+        for f in fields(cls):
+            if f.name in LEARNER_SETTINGS:
+                inner = {g.name: g for g in fields(LEARNER_SETTINGS[f.name])}
+                named |= {flat: inner[name] for name, flat in learner_names(f.name).items()}
+            else:
+                named[f.name] = f
+        return {name: named[name] for name in FLAT_ORDER}
+
+    def flat(self) -> dict[str, Any]:
+        """The configuration as one flat mapping (``FLAT_ORDER``; ``from_flat`` reads it)."""
+        values: dict[str, Any] = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in LEARNER_SETTINGS:
+                names = learner_names(f.name)
+                values |= {names[name]: v for name, v in asdict(value).items()}
+            else:
+                values[f.name] = value
+        return {name: values[name] for name in FLAT_ORDER}
+
+    @classmethod
+    def from_flat(cls, values: Mapping[str, Any]) -> TrainingConfig:
+        """The configuration of a flat mapping (``flat``'s names; missing ones: the defaults).
+
+        Raises:
+            TypeError: a name that is not an option.
+            UsageError: an option out of its range.
+        """
+        unknown = sorted(set(values) - set(FLAT_ORDER))
+        if unknown:
+            raise TypeError(f"unknown training options {', '.join(map(repr, unknown))}")
+        nested = {method: learner_names(method) for method in LEARNER_SETTINGS}
+        learners = {name for names in nested.values() for name in names.values()}
+        own = {k: v for k, v in values.items() if k not in learners}
+        for method, names in nested.items():
+            given = {k: values[v] for k, v in names.items() if v in values}
+            own[method] = LEARNER_SETTINGS[method](**given)
+        return cls(**own)
+
+    @property
+    def settings(self) -> Any:
+        """The settings of the learner in use (``method``)."""
+        return getattr(self, self.method)
 
     def learner(self) -> Learner:
-        """The learner of ``method`` with this configuration's meta-parameters."""
-        from tabletennis.policy.learners import (
-            EnacLearner,
-            LinUcbLearner,
-            ReinforceLearner,
-            RepsLearner,
-            ThompsonLearner,
-        )
+        """The learner of ``method`` with its settings."""
+        from tabletennis.policy.learners import LEARNERS
 
-        if self.method == "reinforce":
-            return ReinforceLearner(self.learning_rate, self.momentum)
-        if self.method == "enac":
-            return EnacLearner(self.natural_step)
-        if self.method == "thompson":
-            return ThompsonLearner(
-                self.thompson_temperature, self.prior_precision, self.noise_variance
-            )
-        if self.method == "linucb":
-            return LinUcbLearner(self.linucb_alpha, self.linucb_temperature, self.linucb_ridge)
-        return RepsLearner(self.epsilon, self.l2, self.entropy_loss, self.null_correction)
+        return LEARNERS[self.method](self.settings)
 
     @property
     def title(self) -> str:
         """The method with its REPS variant, e.g. 'plain REPS', 'null+reuse2 REPS', 'enac'."""
-        return f"{self.label} REPS" if self.method == "reps" else self.method
-
-    @property
-    def label(self) -> str:
-        """'plain' or a label of the REPS remedies in use."""
-        parts = []
-        if self.entropy_loss is not None:
-            parts.append(f"entropy{self.entropy_loss:g}")
-        if self.reuse:
-            parts.append(f"reuse{self.reuse}")
-        if self.null_correction:
-            parts.append("null")
-        return "+".join(parts) or "plain"
+        return f"{self.reps.label} REPS" if self.method == "reps" else self.method
 
     def identity(self) -> dict[str, Any]:
-        """The fields a resumed run must share with the run it continues (``method`` included)."""
+        """The options a resumed run must share with the run it continues (``method`` included).
+
+        Those of ``options`` but the ``RESUMABLE_CHANGES`` and the settings of the learners
+        other than REPS and the one in use.
+        """
         d = self.options()
         for key in RESUMABLE_CHANGES:
             d.pop(key)
-        for method, keys in LEARNER_FIELDS.items():  # only the learner in use's meta-parameters
-            if method != self.method:
-                for key in keys:
+        for method in METHODS:
+            if method not in ("reps", self.method):
+                for key in learner_names(method).values():
                     d.pop(key)
         return d
 
     def options(self) -> dict[str, Any]:
-        """The run's options as a checkpoint stores them (all fields but ``out``, ``resume``)."""
-        d = asdict(self)
+        """The run's options as a checkpoint stores them: ``flat`` but ``out`` and ``resume``."""
+        d = self.flat()
         d.pop("out")
         d.pop("resume")
         return d
