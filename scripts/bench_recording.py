@@ -22,7 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from tabletennis.io import recording
+from tabletennis.base.defaults import DEFAULT_STATE_STRIDE
+from tabletennis.io.recording.reader import summarize_recording
+from tabletennis.io.recording.scene import body_trajectories
+from tabletennis.io.recording.writer import PrimitiveChoices, write_recording
 from tabletennis.physics.simulator import BatchSimulator
 from tabletennis.policy.gating import initial_policy
 from tabletennis.primitives.library import default_library, load_library
@@ -45,7 +48,7 @@ def best_of(repeats: int, fn) -> tuple[float, object]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=20)
-    parser.add_argument("--stride", type=int, default=recording.DEFAULT_STATE_STRIDE)
+    parser.add_argument("--stride", type=int, default=DEFAULT_STATE_STRIDE)
     parser.add_argument("--library", type=Path, help="primitive library (default: packaged)")
     parser.add_argument("--launcher", default="default")
     parser.add_argument("--threads", type=int, default=None, help="simulation threads")
@@ -84,7 +87,7 @@ def main() -> None:
             ),
         )
         size = path.stat().st_size
-        read_seconds, _ = best_of(1, lambda: recording.summarize_recording(path))
+        read_seconds, _ = best_of(1, lambda: summarize_recording(path))
     if not np.array_equal(summary.label_codes, outcomes.label):
         raise SystemExit("recorded outcomes differ from the played ones")
 
@@ -98,20 +101,19 @@ def main() -> None:
     )
     model = simulator.model
     bodies = [b for b in range(1, model.nbody) if model.body_weldid[b] != 0]
-    kin_seconds, _ = best_of(
-        args.repeats, lambda: recording.body_trajectories(model, result.states, bodies)
-    )
+    kin_seconds, _ = best_of(args.repeats, lambda: body_trajectories(model, result.states, bodies))
     with tempfile.TemporaryDirectory() as tmp:
         write_seconds, _ = best_of(
             args.repeats,
-            lambda: recording.write_recording(
+            lambda: write_recording(
                 Path(tmp) / "write.rrd",
                 model,
                 result.states,
                 result.times,
                 result.outcomes,
-                probabilities=policy.probabilities(stimulus),
-                primitives=indices,
+                choices=PrimitiveChoices(
+                    primitives=indices, probabilities=policy.probabilities(stimulus)
+                ),
             ),
         )
     n = args.episodes

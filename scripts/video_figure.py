@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
+from tabletennis.base.defaults import DEFAULT_STATE_STRIDE
 from tabletennis.base.files import atomic_output
-from tabletennis.io.recording import DEFAULT_STATE_STRIDE
-from tabletennis.io.rendering import episode_frames, write_video
+from tabletennis.io.rendering import VideoFormat, episode_frames, write_video
 from tabletennis.physics.outcomes import Outcome
 from tabletennis.physics.simulator import BatchSimulator
 from tabletennis.policy.gating import initial_policy
@@ -67,9 +67,7 @@ def main() -> None:
             result.times,
             episode_captions(library, indices, result.outcomes),
             (result.outcomes.label == Outcome.RETURNED).tolist(),
-            width=args.width,
-            height=args.height,
-            fps=args.fps,
+            video=VideoFormat(args.width, args.height, args.fps),
         )
         if args.out.suffix.lower() == ".mp4":
             count = write_video(args.out, frames, args.fps)

@@ -35,7 +35,8 @@ import tabletennis.runs.evaluation, tabletennis.policy.gating, tabletennis.primi
 import tabletennis.learning.training, tabletennis.runs.oracle, tabletennis.runs.ray_backend
 import tabletennis.runs.episodes
 import tabletennis.io.rendering, tabletennis.stimulus.source, tqdm
-import tabletennis.io.recording, tabletennis.io.episode_plot, tabletennis.io.plots
+import tabletennis.io.recording.writer, tabletennis.io.recording.viewer
+import tabletennis.io.episode_plot, tabletennis.io.plots
 import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot

@@ -1,10 +1,10 @@
 """A recording opened in Rerun's web viewer in a real browser (a slow test; Debian's chromium).
 
-``rerun --serve-web`` (``tabletennis.io.recording.serve_web``, both servers on 127.0.0.1) serves
-a fresh recording; Playwright drives the system's chromium, headless with software GL
-(SwiftShader), to the viewer's address; the test waits until the 3D view shows the table (its
-blue top fills part of the view region: the welcome page that shows first has none) and keeps
-the screenshot (``TABLETENNIS_SCREENSHOT=FILE.png`` copies it there).
+``rerun --serve-web`` (``tabletennis.io.recording.viewer.serve_web``, both servers on
+127.0.0.1) serves a fresh recording; Playwright drives the system's chromium, headless with
+software GL (SwiftShader), to the viewer's address; the test waits until the 3D view shows the
+table (its blue top fills part of the view region: the welcome page that shows first has none)
+and keeps the screenshot (``TABLETENNIS_SCREENSHOT=FILE.png`` copies it there).
 
 Skips without Playwright (the ``[browser]`` extra) or without chromium (``apt-get install
 chromium``; or name a binary in ``TABLETENNIS_CHROMIUM``). Playwright's own browser download
@@ -104,13 +104,13 @@ def test_recording_shows_in_the_web_viewer(tmp_path):
     if chromium is None:
         pytest.skip("no chromium: apt-get install chromium (or set TABLETENNIS_CHROMIUM)")
     from tabletennis.cli import main
-    from tabletennis.io import recording
+    from tabletennis.io.recording import viewer
 
     rrd = tmp_path / "episodes.rrd"
     assert main(["record", "--episodes", "2", "--out", str(rrd)]) == 0
     web, grpc = _free_port(), _free_port()
     with open(tmp_path / "rerun.log", "w") as log:
-        server = recording.serve_web(rrd, web, grpc, log=log)
+        server = viewer.serve_web(rrd, web, grpc, log=log)
     try:
         _wait_for_port(web, 60)
         _wait_for_port(grpc, 60)
@@ -121,7 +121,7 @@ def test_recording_shows_in_the_web_viewer(tmp_path):
             )
             try:
                 page = browser.new_page(viewport={"width": 1280, "height": 800})
-                page.goto(recording.web_viewer_url(web, grpc, renderer="webgl"))
+                page.goto(viewer.web_viewer_url(web, grpc, renderer="webgl"))
                 start = time.monotonic()
                 while time.monotonic() - start < LOAD_TIMEOUT:
                     page.wait_for_timeout(5000)
@@ -133,7 +133,7 @@ def test_recording_shows_in_the_web_viewer(tmp_path):
             finally:
                 browser.close()
     finally:
-        recording.stop_server(server)
+        viewer.stop_server(server)
     assert shot is not None
     (tmp_path / "viewer.png").write_bytes(shot)
     if os.environ.get("TABLETENNIS_SCREENSHOT"):
@@ -147,12 +147,12 @@ def test_recording_shows_in_the_web_viewer(tmp_path):
 
 
 def test_web_viewer_address_and_command_stay_on_localhost():
-    from tabletennis.io import recording
+    from tabletennis.io.recording import viewer
 
-    assert recording.web_viewer_url(9090, 9876, renderer="webgl") == (
+    assert viewer.web_viewer_url(9090, 9876, renderer="webgl") == (
         "http://127.0.0.1:9090/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9876%2Fproxy&renderer=webgl"
     )
-    command = recording.web_viewer_command("x.rrd", 9091, 9877)
+    command = viewer.web_viewer_command("x.rrd", 9091, 9877)
     assert command[command.index("--bind") + 1] == "127.0.0.1"
     assert command[command.index("--web-viewer-port") + 1] == "9091"
     assert command[command.index("--port") + 1] == "9877"

@@ -45,7 +45,7 @@ def test_every_help_loads_no_heavy_module():
 def test_the_light_defaults_are_the_ones_the_library_uses():
     """One source of truth: the modules that use a default re-export the light module's."""
     from tabletennis.base import defaults
-    from tabletennis.io import recording
+    from tabletennis.io.recording import viewer
     from tabletennis.learning import config as training_config
     from tabletennis.learning import training
     from tabletennis.policy import gating, learners
@@ -55,7 +55,7 @@ def test_the_light_defaults_are_the_ones_the_library_uses():
     assert gating.DEFAULT_TEMPERATURE == training.TrainingConfig().temperature
     assert evaluation.DEFAULT_BATCH_SIZE == training.TrainingConfig().batch_size
     assert learners.tuned_default is defaults.tuned_default and learners.METHODS is defaults.METHODS
-    assert (recording.WEB_VIEWER_PORT, recording.GRPC_PORT) == (
+    assert (viewer.WEB_VIEWER_PORT, viewer.GRPC_PORT) == (
         defaults.WEB_VIEWER_PORT,
         defaults.GRPC_PORT,
     )

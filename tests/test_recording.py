@@ -11,15 +11,10 @@ from rerun.chunk import RrdReader
 from scipy.spatial.transform import Rotation
 
 from tabletennis.io import recording
-from tabletennis.io.recording import (
-    detect_bounces,
-    read_episode_paths,
-    read_events,
-    summarize_recording,
-    write_recording,
-    wxyz_to_xyzw,
-    xyzw_to_wxyz,
-)
+from tabletennis.io.recording.events import detect_bounces
+from tabletennis.io.recording.reader import read_episode_paths, read_events, summarize_recording
+from tabletennis.io.recording.scene import wxyz_to_xyzw, xyzw_to_wxyz
+from tabletennis.io.recording.writer import PrimitiveChoices, RecordingOptions, write_recording
 from tabletennis.runs.episodes import RecordingTarget
 from tabletennis.runs.options import EpisodeOptions
 
@@ -57,6 +52,8 @@ XML = """
 SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 STRIDE = 4
 NAMES = {0: "RETURNED", 1: "MISS", 2: "NET"}
+#: Options of a recording with these outcome names.
+NAMED = RecordingOptions(label_names=NAMES)
 
 
 @dataclass(frozen=True)
@@ -110,11 +107,10 @@ def rrd(model, simulated, tmp_path_factory):
         kept,
         times,
         outcomes,
-        probabilities=probabilities,
-        primitives=primitives,
-        label_names=NAMES,
-        seed=3,
-        metadata={"iteration": 3, "policy": "distance(T=0.01)"},
+        choices=PrimitiveChoices(primitives=primitives, probabilities=probabilities),
+        options=RecordingOptions(
+            seed=3, metadata={"iteration": 3, "policy": "distance(T=0.01)"}, label_names=NAMES
+        ),
     )
     return path, summary
 
@@ -270,10 +266,8 @@ def test_same_seed_same_recording(model, simulated, rrd, tmp_path):
         kept,
         times,
         outcomes,
-        probabilities=probabilities,
-        primitives=primitives,
-        label_names=NAMES,
-        seed=3,
+        choices=PrimitiveChoices(primitives=primitives, probabilities=probabilities),
+        options=RecordingOptions(seed=3, label_names=NAMES),
     )
     first = RrdReader(rrd[0]).recordings()[0].recording_id
     assert RrdReader(tmp_path / "again.rrd").recordings()[0].recording_id == first
@@ -328,25 +322,23 @@ def test_detect_bounces_finds_reversals_at_surfaces():
 def test_states_of_the_wrong_size_are_refused(model, simulated, tmp_path):
     kept, times, outcomes, *_ = simulated
     with pytest.raises(ValueError, match="outcomes of 3 episodes for states of 2"):
-        write_recording(tmp_path / "x.rrd", model, kept[:2], times, outcomes, label_names=NAMES)
+        write_recording(tmp_path / "x.rrd", model, kept[:2], times, outcomes, options=NAMED)
     with pytest.raises(ValueError, match="nothing to record"):
-        write_recording(tmp_path / "x.rrd", model, kept[:0], times, outcomes, label_names=NAMES)
+        write_recording(tmp_path / "x.rrd", model, kept[:0], times, outcomes, options=NAMED)
     with pytest.raises(ValueError, match="values per frame"):
-        write_recording(
-            tmp_path / "x.rrd", model, kept[:, :, :-1], times, outcomes, label_names=NAMES
-        )
+        write_recording(tmp_path / "x.rrd", model, kept[:, :, :-1], times, outcomes, options=NAMED)
 
 
-def test_only_this_module_imports_rerun():
+def test_only_the_recording_package_imports_rerun():
     import pathlib
 
-    root = pathlib.Path(recording.__file__).parent
-    users = [
+    root = pathlib.Path(recording.__file__).parent.parent
+    users = sorted(
         p.relative_to(root).as_posix()
         for p in root.rglob("*.py")
         if "import rerun" in p.read_text() or "from rerun" in p.read_text()
-    ]
-    assert users == ["recording.py"]
+    )
+    assert users == ["recording/reader.py", "recording/scene.py", "recording/writer.py"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -513,7 +505,7 @@ def test_episode_figure_projects_paths_onto_top_and_side_views():
 def test_other_episodes_get_another_recording_id(model, simulated, rrd, tmp_path):
     kept, times, outcomes, *_ = simulated
     first_two = Outcomes(outcomes.label[:2], outcomes.hit_time[:2], outcomes.landing_point[:2])
-    write_recording(tmp_path / "two.rrd", model, kept[:2], times, first_two, label_names=NAMES)
+    write_recording(tmp_path / "two.rrd", model, kept[:2], times, first_two, options=NAMED)
     ids = {RrdReader(p).recordings()[0].recording_id for p in (rrd[0], tmp_path / "two.rrd")}
     assert len(ids) == 2
 

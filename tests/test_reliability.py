@@ -64,7 +64,7 @@ def bandit(tmp_path_factory):
 
 
 def _summary(path: Path) -> dict:
-    from tabletennis.io.recording import summarize_recording
+    from tabletennis.io.recording.reader import summarize_recording
 
     return summarize_recording(path).to_dict()
 

@@ -12,7 +12,8 @@ import pytest
 from mujoco import rollout
 
 from tabletennis import cli
-from tabletennis.io import recording
+from tabletennis.io.recording import viewer
+from tabletennis.io.recording.writer import PrimitiveChoices, RecordingOptions, write_recording
 from tabletennis.physics.scene import ball_state_indices, home_ctrl, home_state, load_model
 
 NAMES = {0: "RETURNED", 1: "MISS"}
@@ -42,8 +43,14 @@ def rrd(tmp_path_factory):
         landing_point=np.array([[-0.9, 0.3, 0.78], [np.nan] * 3]),
     )
     path = tmp_path_factory.mktemp("replay") / "two.rrd"
-    recording.write_recording(
-        path, model, kept, kept[0, :, 0], outcomes, primitives=np.array([3, 5]), label_names=NAMES
+    write_recording(
+        path,
+        model,
+        kept,
+        kept[0, :, 0],
+        outcomes,
+        choices=PrimitiveChoices(primitives=np.array([3, 5])),
+        options=RecordingOptions(label_names=NAMES),
     )
     return path
 
@@ -126,10 +133,10 @@ def test_bad_file_is_one_line_exit_2(rrd, tmp_path, kind, monkeypatch, capsys):
 def test_viewer_opens_where_there_is_a_display(rrd, monkeypatch, capsys):
     launched = []
     monkeypatch.setenv("DISPLAY", ":0")
-    monkeypatch.setattr(recording, "display_reachable", lambda *args, **kwargs: True)
+    monkeypatch.setattr(viewer, "display_reachable", lambda *args, **kwargs: True)
     monkeypatch.setattr(subprocess, "Popen", lambda cmd, **kw: launched.append(cmd))
     assert cli.main(["replay", str(rrd)]) == 0
-    assert launched == [recording.viewer_command(rrd)]
+    assert launched == [viewer.viewer_command(rrd)]
     assert launched[0][-1] == str(rrd)
     assert "viewer" in capsys.readouterr().out
     # --summary prints instead, even with a display.
@@ -148,22 +155,22 @@ def test_viewer_is_not_started_for_a_bad_file(tmp_path, monkeypatch):
 
 
 def test_display_detection():
-    assert recording.has_display({"DISPLAY": ":0"})
-    assert recording.has_display({"WAYLAND_DISPLAY": "wayland-0"})
-    assert not recording.has_display({"DISPLAY": ""})
-    assert not recording.has_display({})
+    assert viewer.has_display({"DISPLAY": ":0"})
+    assert viewer.has_display({"WAYLAND_DISPLAY": "wayland-0"})
+    assert not viewer.has_display({"DISPLAY": ""})
+    assert not viewer.has_display({})
 
 
 def test_display_reachability():
     """A display counts only where something accepts a connection (issue 18)."""
     import socket
 
-    assert not recording.display_reachable({"DISPLAY": ":97"})  # no X server
-    assert not recording.display_reachable({"DISPLAY": "nonsense"})
+    assert not viewer.display_reachable({"DISPLAY": ":97"})  # no X server
+    assert not viewer.display_reachable({"DISPLAY": "nonsense"})
     with socket.socket() as server:
         server.bind(("127.0.0.1", 0))
         server.listen()
         port = server.getsockname()[1]
         if port < 6000:
             pytest.skip("the free port is below X11's 6000")
-        assert recording.display_reachable({"DISPLAY": f"127.0.0.1:{port - 6000}"})
+        assert viewer.display_reachable({"DISPLAY": f"127.0.0.1:{port - 6000}"})

@@ -13,7 +13,7 @@ import argparse
 import time
 from typing import TYPE_CHECKING
 
-from tabletennis.base.defaults import DEFAULT_BATCH_SIZE
+from tabletennis.base.defaults import DEFAULT_BATCH_SIZE, DEFAULT_STATE_STRIDE
 from tabletennis.base.errors import UsageError
 from tabletennis.cli.common import (
     add_ball_source_arguments,
@@ -166,8 +166,8 @@ def run(args: argparse.Namespace) -> int:
     """Simulate, record and summarise; exit code 0."""
     import numpy as np
 
-    from tabletennis.io import recording
     from tabletennis.io.episode_plot import save_episode_figure
+    from tabletennis.io.recording.reader import read_episode_paths
     from tabletennis.runs.backends import LocalBackend
     from tabletennis.runs.episodes import record_episodes
 
@@ -176,7 +176,7 @@ def run(args: argparse.Namespace) -> int:
         check_output_file(args.png, "--png", suffixes=(".png",))
     if args.with_success and not args.first_failures:
         raise UsageError("--with-success needs --first-failures (it picks what they record)")
-    _check_size(args, args.stride or recording.DEFAULT_STATE_STRIDE)
+    _check_size(args, args.stride or DEFAULT_STATE_STRIDE)
     if args.video is not None:
         check_video_output(args.video)
     args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -185,7 +185,7 @@ def run(args: argparse.Namespace) -> int:
     library = library_from_args(args)
     policy = load_policy(args, library)  # as `evaluate` picks it: default the distance prior
     backend = LocalBackend(args.threads)  # one simulator for the evaluation and the recording
-    stride = args.stride or recording.DEFAULT_STATE_STRIDE
+    stride = args.stride or DEFAULT_STATE_STRIDE
     t0 = time.perf_counter()
     evaluation = None
     if args.first_failures:
@@ -213,7 +213,7 @@ def run(args: argparse.Namespace) -> int:
         evaluation["labels_match"] = bool(np.array_equal(summary.label_codes, labels))
     seconds = time.perf_counter() - t0
     if args.png is not None:
-        paths = recording.read_episode_paths(args.out)
+        paths = read_episode_paths(args.out)
         save_episode_figure(
             args.png,
             paths.ball,

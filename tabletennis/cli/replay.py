@@ -86,10 +86,10 @@ def format_summary(summary) -> str:
 
 def serve(args: argparse.Namespace) -> int:
     """Serve the recording to a browser until the server ends or Ctrl-C; exit code 0."""
-    from tabletennis.io import recording
+    from tabletennis.io.recording.viewer import serve_web, stop_server, web_viewer_url
 
-    server = recording.serve_web(args.file, args.web_port, args.grpc_port)
-    print(f"serving {args.file}; open {recording.web_viewer_url(args.web_port, args.grpc_port)}")
+    server = serve_web(args.file, args.web_port, args.grpc_port)
+    print(f"serving {args.file}; open {web_viewer_url(args.web_port, args.grpc_port)}")
     print(
         "(add &renderer=webgl to the address in a browser without WebGPU; Ctrl-C stops)",
         flush=True,
@@ -97,7 +97,7 @@ def serve(args: argparse.Namespace) -> int:
     try:
         code = server.wait()
     except KeyboardInterrupt:
-        recording.stop_server(server)
+        stop_server(server)
         return 0
     if code != 0:
         raise UsageError(f"rerun --serve-web exited with status {code} (its messages above)")
@@ -108,12 +108,12 @@ def run(args: argparse.Namespace) -> int:
     """Open or summarise the recording; exit code 0, or 2 (via the CLI) for a bad file."""
     if args.web:
         return serve(args)
-    from tabletennis.io import recording
     from tabletennis.io.episode_plot import save_episode_figure
+    from tabletennis.io.recording import reader, viewer
 
     if args.png is not None:
         check_output_file(args.png, "--png", suffixes=(".png",))
-        paths = recording.read_episode_paths(args.file)
+        paths = reader.read_episode_paths(args.file)
         summary = paths.summary
         save_episode_figure(
             args.png,
@@ -124,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
             title=f"{args.file.name}: {summary.episodes} episodes",
         )
     else:
-        summary = recording.summarize_recording(args.file)
+        summary = reader.summarize_recording(args.file)
     if args.json:
         out = summary.to_dict()
         out["viewer"] = False
@@ -132,9 +132,9 @@ def run(args: argparse.Namespace) -> int:
             out["png"] = str(args.png)
         print_json(out)
         return 0
-    if not args.summary and recording.has_display():
-        if recording.display_reachable():
-            recording.open_in_viewer(args.file)
+    if not args.summary and viewer.has_display():
+        if viewer.display_reachable():
+            viewer.open_in_viewer(args.file)
             print(f"opened {args.file} in the Rerun viewer")
             return 0
         display = os.environ.get("WAYLAND_DISPLAY") or os.environ.get("DISPLAY")

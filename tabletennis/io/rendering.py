@@ -17,6 +17,7 @@ from __future__ import annotations
 import functools
 import os
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
@@ -32,6 +33,26 @@ from tabletennis.stimulus.launcher import launch_balls
 VIDEO_FPS = 30
 #: Seconds each episode's last frame is held in a video, so that its outcome can be read.
 VIDEO_HOLD = 0.5
+
+
+@dataclass(frozen=True)
+class VideoFormat:
+    """The size and frame rate of a video.
+
+    Attributes:
+        width: Frame width (pixels).
+        height: Frame height (pixels).
+        fps: Frames per second.
+    """
+
+    width: int = 640
+    height: int = 360
+    fps: float = VIDEO_FPS
+
+
+#: 640 x 360 at ``VIDEO_FPS``.
+DEFAULT_VIDEO = VideoFormat()
+
 #: Colours (RGB) of the outcome text: a return, anything else.
 _RETURN_COLOUR = (60, 220, 90)
 _FAIL_COLOUR = (240, 80, 60)
@@ -212,9 +233,7 @@ def episode_frames(
     captions: Sequence[Sequence[str]],
     returned: Sequence[bool],
     *,
-    width: int = 640,
-    height: int = 360,
-    fps: float = VIDEO_FPS,
+    video: VideoFormat = DEFAULT_VIDEO,
 ) -> Iterable[np.ndarray]:
     """The captioned frames of N episodes, one after the other, at real-time speed.
 
@@ -224,15 +243,13 @@ def episode_frames(
         times: (T,) seconds after launch of the states.
         captions: per episode, the lines written on its frames.
         returned: per episode, whether it was a return (green text) or not (red).
-        width: frame width (pixels).
-        height: frame height (pixels).
-        fps: frames per second.
+        video: the frames' size and rate.
 
     Yields:
         (height, width, 3) uint8 frames.
     """
-    idx = frame_indices(times, fps)
-    with OffscreenRenderer(model, width, height) as renderer:
+    idx = frame_indices(times, video.fps)
+    with OffscreenRenderer(model, video.width, video.height) as renderer:
         for n in range(states.shape[0]):
             colour = _RETURN_COLOUR if returned[n] else _FAIL_COLOUR
             for j in idx:
@@ -276,16 +293,12 @@ def write_episode_video(
     captions: Sequence[Sequence[str]],
     returned: Sequence[bool],
     *,
-    width: int = 640,
-    height: int = 360,
-    fps: float = VIDEO_FPS,
+    video: VideoFormat = DEFAULT_VIDEO,
 ) -> int:
     """Write the episodes of ``states`` as one real-time video (see ``episode_frames``).
 
     Returns:
         The number of frames written.
     """
-    frames = episode_frames(
-        model, states, times, captions, returned, width=width, height=height, fps=fps
-    )
-    return write_video(path, frames, fps)
+    frames = episode_frames(model, states, times, captions, returned, video=video)
+    return write_video(path, frames, video.fps)

@@ -41,7 +41,7 @@ from tabletennis.stimulus.prediction import predict_hitting_plane
 from tabletennis.stimulus.types import IncomingBalls, Stimulus
 
 if TYPE_CHECKING:  # the recorder (rerun) and the renderer load only when an episode is written
-    from tabletennis.io.recording import RecordingSummary
+    from tabletennis.io.recording.summary import RecordingSummary
 
 ProgressFn = Callable[[int, int, dict], None]
 
@@ -207,13 +207,19 @@ def _write_video(
     model: Any,
     size: tuple[int, int],
 ) -> int:
-    from tabletennis.io.rendering import write_episode_video
+    from tabletennis.io.rendering import VideoFormat, write_episode_video
 
     returned = (result.outcomes.label == Outcome.RETURNED).tolist()
     captions = episode_captions(library, indices, result.outcomes)
     width, height = size
     return write_episode_video(
-        path, model, result.states, result.times, captions, returned, width=width, height=height
+        path,
+        model,
+        result.states,
+        result.times,
+        captions,
+        returned,
+        video=VideoFormat(width=width, height=height),
     )
 
 
@@ -352,26 +358,28 @@ def record_episodes(
     if target.video is not None:
         _write_video(target.video, library, chosen, result, simulator.model, target.video_size)
     path, metadata, k = target.path, target.metadata, len(library)
-    from tabletennis.io.recording import write_recording
+    from tabletennis.io.recording.writer import PrimitiveChoices, RecordingOptions, write_recording
 
+    names = [library[i].name for i in range(k)]
+    choices = PrimitiveChoices(primitives=chosen, probabilities=probabilities, names=names)
     return write_recording(
         path,
         simulator.model,
         result.states,
         result.times,
         result.outcomes,
-        probabilities=probabilities,
-        primitives=chosen,
-        primitive_names=[library[i].name for i in range(k)],
-        seed=seed,
-        metadata={
-            **(metadata or {}),
-            "policy": getattr(policy, "name", "") if policy is not None else "uniform",
-            "library_fingerprint": library.fingerprint,
-            "primitives": k,
-            "seed": seed,
-            "generalize": generalize,
-            "state_stride": state_stride,
-            "physics": physics,
-        },
+        choices=choices,
+        options=RecordingOptions(
+            seed=seed,
+            metadata={
+                **(metadata or {}),
+                "policy": getattr(policy, "name", "") if policy is not None else "uniform",
+                "library_fingerprint": library.fingerprint,
+                "primitives": k,
+                "seed": seed,
+                "generalize": generalize,
+                "state_stride": state_stride,
+                "physics": physics,
+            },
+        ),
     )
