@@ -30,9 +30,11 @@ from tabletennis.physics.simulator import BatchSimulator
 from tabletennis.policy.gating import initial_policy
 from tabletennis.primitives.library import default_library, load_library
 from tabletennis.primitives.strokes import build_controls
-from tabletennis.runs.episodes import play_episodes, record_episodes
+from tabletennis.runs.episodes import RecordingTarget, play_episodes, record_episodes
+from tabletennis.runs.options import EpisodeOptions
 from tabletennis.stimulus.launcher import launch_balls
 from tabletennis.stimulus.prediction import predict_hitting_plane
+from tabletennis.stimulus.types import IncomingBalls
 
 
 def best_of(repeats: int, fn) -> tuple[float, object]:
@@ -75,15 +77,14 @@ def main() -> None:
         rec_seconds, summary = best_of(
             args.repeats,
             lambda: record_episodes(
-                path,
+                RecordingTarget(path),
                 library,
-                balls,
+                IncomingBalls(balls, stimulus),
                 policy=policy,
                 indices=indices,
-                stimulus=stimulus,
                 simulator=simulator,
-                state_stride=args.stride,
                 seed=args.seed,
+                options=EpisodeOptions(state_stride=args.stride),
             ),
         )
         size = path.stat().st_size

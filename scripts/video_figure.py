@@ -25,6 +25,7 @@ from tabletennis.policy.gating import initial_policy
 from tabletennis.primitives.library import default_library
 from tabletennis.runs.episodes import episode_captions, simulate_episodes
 from tabletennis.runs.evaluation import DEFAULT_BATCH_SIZE, play_policy
+from tabletennis.runs.options import EpisodeDraw, EpisodeOptions
 from tabletennis.stimulus.source import BallSource
 from tabletennis.stimulus.types import IncomingBalls
 
@@ -41,7 +42,7 @@ def main() -> None:
     library = default_library()
     policy = initial_policy("uniform", library)
     source = BallSource()
-    played = play_policy(policy, library, episodes=args.search, source=source, seed_key=[args.seed])
+    played = play_policy(policy, library, EpisodeDraw(source, args.search, [args.seed]))
     picked = [int(np.argmax(played.label == o)) for o in (Outcome.RETURNED, Outcome.MISS)]
     parts = []
     for j in picked:  # redraw each episode's batch as play_policy drew it
@@ -58,8 +59,7 @@ def main() -> None:
             indices,
             stimulus=incoming.stimulus,
             simulator=sim,
-            keep_states=True,
-            state_stride=DEFAULT_STATE_STRIDE,
+            options=EpisodeOptions(keep_states=True, state_stride=DEFAULT_STATE_STRIDE),
         )
         frames = episode_frames(
             sim.model,

@@ -23,6 +23,7 @@ from tabletennis.physics.profiles import DEFAULT_PROFILE, PROFILES
 if TYPE_CHECKING:
     from tabletennis.primitives.library import PrimitiveLibrary
     from tabletennis.runs.backends import Backend
+    from tabletennis.runs.options import EpisodeOptions
     from tabletennis.stimulus.source import BallSource
 
 
@@ -228,6 +229,23 @@ def library_from_args(args: argparse.Namespace) -> PrimitiveLibrary:
     if getattr(args, "library", None):
         return load_library(args.library)
     return default_library(getattr(args, "physics", DEFAULT_PROFILE))
+
+
+def episode_options_from_args(args: argparse.Namespace, **fields: Any) -> EpisodeOptions:
+    """The ``EpisodeOptions`` of the episode flags a command offers, with ``fields`` on top.
+
+    The flags are ``--no-generalize``, ``--full-horizon``, ``--batch-size`` and ``--greedy``.
+    """
+    from tabletennis.runs.options import EpisodeOptions
+
+    given: dict[str, Any] = {"generalize": not getattr(args, "no_generalize", False)}
+    if getattr(args, "full_horizon", False):
+        given["full_horizon"] = True
+    if getattr(args, "greedy", False):
+        given["greedy"] = True
+    if getattr(args, "batch_size", None):
+        given["batch_size"] = args.batch_size
+    return EpisodeOptions(**{**given, **fields})
 
 
 def add_policy_arguments(parser: argparse.ArgumentParser) -> None:

@@ -24,6 +24,7 @@ from tabletennis.cli.common import (
     check_memory,
     check_output_file,
     check_video_output,
+    episode_options_from_args,
     library_from_args,
     output_path,
     positive_int,
@@ -101,6 +102,7 @@ def _select_from_evaluation(args, library, policy, source, backend):
     import numpy as np
 
     from tabletennis.runs.evaluation import play_policy
+    from tabletennis.runs.options import EpisodeDraw
     from tabletennis.stimulus.types import IncomingBalls
 
     bar = progress_bar(args.first_failures, "evaluating", disable=args.json)
@@ -108,11 +110,9 @@ def _select_from_evaluation(args, library, policy, source, backend):
         played = play_policy(
             policy,
             library,
-            episodes=args.first_failures,
-            source=source,
-            seed_key=[args.seed],
-            generalize=not args.no_generalize,
+            EpisodeDraw(source, args.first_failures, (args.seed,)),
             backend=backend,
+            options=episode_options_from_args(args),
             progress=bar,
         )
     finally:
@@ -169,7 +169,7 @@ def run(args: argparse.Namespace) -> int:
     from tabletennis.io.episode_plot import save_episode_figure
     from tabletennis.io.recording.reader import read_episode_paths
     from tabletennis.runs.backends import LocalBackend
-    from tabletennis.runs.episodes import record_episodes
+    from tabletennis.runs.episodes import RecordingTarget, record_episodes
 
     check_output_file(args.out)
     if args.png is not None:
@@ -197,17 +197,14 @@ def run(args: argparse.Namespace) -> int:
         incoming = source.draw(0, args.episodes, np.random.default_rng([args.seed, 0]))
         indices = None
     summary = record_episodes(
-        args.out,
+        RecordingTarget(args.out, video=args.video),
         library,
-        incoming.balls,
-        stimulus=incoming.stimulus,
+        incoming,
         policy=policy,
         indices=indices,
         seed=args.seed,
-        generalize=not args.no_generalize,
         simulator=backend.simulator(source.physics),
-        state_stride=stride,
-        video=args.video,
+        options=episode_options_from_args(args, state_stride=stride),
     )
     if evaluation is not None:
         evaluation["labels_match"] = bool(np.array_equal(summary.label_codes, labels))
