@@ -44,6 +44,11 @@ from tabletennis.policy.learners import state_from_json, state_to_json
 CHECKPOINT_VERSION = 1
 
 
+#: What a checkpoint that lacks an option was trained with: runs from before the physics
+#: profiles ran under ``ittf``, runs from before REPS's reward model were sample-based REPS.
+LEGACY_OPTIONS = {"physics": LEGACY_PROFILE, "reps_model": "none"}
+
+
 @dataclass
 class RunState:
     """Where a run stands after ``iteration`` iterations: what a checkpoint holds.
@@ -177,7 +182,7 @@ def resume_config(out: str | Path, given: dict[str, Any]) -> TrainingConfig:
         UsageError: no run in ``out``, a damaged checkpoint, or an option that differs.
     """
     out = Path(out)
-    saved = {"physics": LEGACY_PROFILE} | checkpoint_document(out)["config"]
+    saved = LEGACY_OPTIONS | checkpoint_document(out)["config"]
     known = set(FLAT_ORDER) - {"out", "resume"}
     options = {k: v for k, v in saved.items() if k in known}
     fixed = {k: v for k, v in given.items() if k not in RESUMABLE_CHANGES}
@@ -195,7 +200,7 @@ def read_checkpoint(out: Path, config: TrainingConfig) -> RunState:
     path = out / "checkpoint.json"
     doc = checkpoint_document(out)
     try:
-        saved = {"physics": LEGACY_PROFILE} | dict(doc["config"])  # runs from before profiles
+        saved = LEGACY_OPTIONS | dict(doc["config"])
         diff = _differences(saved, config.identity())
         if diff:
             raise UsageError(f"cannot resume {out}: the run used different {'; '.join(diff)}")

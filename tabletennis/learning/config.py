@@ -42,6 +42,7 @@ FLAT_NAMES = {
     ("linucb", "alpha"): "linucb_alpha",
     ("linucb", "temperature"): "linucb_temperature",
     ("linucb", "ridge"): "linucb_ridge",
+    ("reps", "model"): "reps_model",
 }
 #: The flat form's names in the order a checkpoint stores them and ``train --help`` lists them.
 FLAT_ORDER = (
@@ -76,6 +77,8 @@ FLAT_ORDER = (
     "linucb_alpha",
     "linucb_temperature",
     "linucb_ridge",
+    "reps_model",
+    "model_ridge",
 )
 
 
@@ -173,7 +176,10 @@ class TrainingConfig:
             )
         if self.method not in METHODS:
             raise UsageError(f"unknown method {self.method!r}; choose from {', '.join(METHODS)}")
-        if self.method != "reps" and self.reps.label != "plain":
+        remedies = (
+            self.reps.entropy_loss is not None or self.reps.reuse or self.reps.null_correction
+        )
+        if self.method != "reps" and remedies:
             raise UsageError("entropy_loss, reuse and null_correction are REPS remedies")
 
     @classmethod

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from reps.contextual import contextual_reps
+from reps.expected_reward import expected_reward_reps
 from reps.softmax import (
     bounded_step,
     fit_weighted_logistic,
@@ -194,6 +195,52 @@ def reps_gating_update(
         step=step,
         fit_kl=fit_kl,
         effective_samples=float(1.0 / np.sum(p_norm * p_norm)),
+    )
+
+
+def model_reps_update(
+    weights: np.ndarray, model: np.ndarray, phi: np.ndarray, settings: RepsSettings
+) -> GatingUpdate:
+    """One model-based REPS update: the gating tilted by a linear reward model, KL ≤ ε.
+
+    The model predicts the reward of every primitive i in every context s_n of the batch,
+    R̂(s_n, i) = m_iᵀ φ(s_n); these artificial samples (all K primitives of all N contexts)
+    give the REPS policy p(i | s_n) ∝ π_old(i | s_n) exp(R̂(s_n, i) / η) with η from the dual
+    of ``reps.expected_reward``. Because R̂ is linear in φ the tilt is a gating exactly:
+    W_new = W + M / η, no fit needed; ``bounded_step`` then keeps the mean KL over the contexts
+    within ε (and the entropy bound, if any).
+
+    Args:
+        weights: the current W (K, D).
+        model: the reward model's weights M (K, D), e.g. a ridge regression's posterior mean.
+        phi: the contexts' features (N, D) (the batch's stimuli).
+        settings: ε and the entropy bound (``RepsSettings``).
+
+    Returns:
+        A ``GatingUpdate`` (``fit_kl`` is the REPS policy's KL: the tilt is its own fit).
+    """
+    log_old = log_softmax(phi @ weights.T)
+    h_old = mean_entropy(log_old)
+    tilt = expected_reward_reps(phi @ model.T, log_old, settings.epsilon)
+    if not np.isfinite(tilt.eta):
+        return _skipped(weights, h_old, len(phi), "the model predicts equal rewards")
+    loss = settings.entropy_loss
+    min_entropy = None if loss is None else h_old - loss
+    target = weights + model / tilt.eta
+    new, step = bounded_step(weights, target, phi, settings.epsilon, min_entropy=min_entropy)
+    log_new = log_softmax(phi @ new.T)
+    return GatingUpdate(
+        weights=new,
+        skipped=False,
+        reason="",
+        reps_kl=tilt.kl,
+        eta=tilt.eta,
+        gating_kl=mean_kl(log_new, log_old),
+        entropy_before=h_old,
+        entropy_after=mean_entropy(log_new),
+        step=step,
+        fit_kl=tilt.kl,
+        effective_samples=float(len(phi)),
     )
 
 

@@ -19,6 +19,9 @@ from tabletennis.base.defaults import tuned_default
 from tabletennis.base.errors import UsageError
 from tabletennis.base.options import option
 
+#: The reward models of REPS (``RepsSettings.model``).
+REPS_MODELS = ("none", "linear")
+
 
 def _check_positive(label: str, value: float) -> None:
     if not (value > 0 and math.isfinite(value)):
@@ -40,6 +43,12 @@ class RepsSettings:
             fit(q)): the fit of a policy to its own few samples moves it by itself (it
             concentrates on the actions that happened to be drawn); the difference cancels that
             sampling noise, so an update without reward information is exactly zero.
+        model: the reward model of model-based REPS. ``"none"``: the paper's sample-based
+            REPS on the last batch's episodes. ``"linear"``: a per-primitive ridge regression
+            of the reward on φ(s) over every episode so far gives the expected reward of every
+            primitive in every context of the batch (artificial samples), and REPS tilts the
+            gating by it, π_new ∝ π_old exp(R̂/η) (``tabletennis.policy.gating.model_reps_update``).
+        model_ridge: the ridge λ > 0 of the model's regression (its prior precision).
     """
 
     epsilon: float = field(default=0.5, metadata=option("KL bound (> 0)", check="positive"))
@@ -70,9 +79,28 @@ class RepsSettings:
         ),
     )
 
+    model: str = field(
+        default="none",
+        metadata=option(
+            "reward model: none (REPS on the last batch, the paper's) or linear (model-based "
+            "REPS on a per-primitive regression over every episode so far)",
+            metavar="MODEL",
+            choices=REPS_MODELS,
+        ),
+    )
+    model_ridge: float = field(
+        default=0.1,
+        metadata=option("model-based REPS: ridge of the reward regression", check="positive"),
+    )
+
     def __post_init__(self) -> None:
         if not (self.epsilon > 0 and math.isfinite(self.epsilon)):
             raise UsageError(f"epsilon must be a positive finite number, got {self.epsilon}")
+        if self.model not in REPS_MODELS:
+            raise UsageError(f"unknown REPS model {self.model!r}; choose from {REPS_MODELS}")
+        _check_positive("model_ridge", self.model_ridge)
+        if self.model != "none" and (self.reuse or self.null_correction):
+            raise UsageError("reuse and null_correction apply to REPS without a model only")
         if not (math.isfinite(self.l2) and self.l2 >= 0):
             raise UsageError(f"l2 must be a finite number >= 0, got {self.l2}")
         if self.entropy_loss is not None and not self.entropy_loss >= 0:
@@ -83,7 +111,7 @@ class RepsSettings:
     @property
     def label(self) -> str:
         """'plain' or a label of the remedies in use, e.g. 'entropy0.1+reuse1'."""
-        parts = []
+        parts = [] if self.model == "none" else [f"{self.model} model"]
         if self.entropy_loss is not None:
             parts.append(f"entropy{self.entropy_loss:g}")
         if self.reuse:

@@ -56,7 +56,7 @@ from tabletennis.base.defaults import (
 from tabletennis.base.defaults import TUNED_PATH as TUNED_PATH
 from tabletennis.base.defaults import tuned_default as tuned_default
 from tabletennis.base.errors import UsageError
-from tabletennis.policy.gating import GatingPolicy, reps_gating_update
+from tabletennis.policy.gating import GatingPolicy, model_reps_update, reps_gating_update
 from tabletennis.policy.learner_settings import (
     EnacSettings,
     LinUcbSettings,
@@ -209,26 +209,39 @@ def _policy_change(old: np.ndarray, new: np.ndarray, phi: np.ndarray) -> dict[st
 
 @dataclass(frozen=True)
 class RepsLearner:
-    """Contextual episodic REPS (``reps_gating_update``); stateless."""
+    """Contextual episodic REPS, sample-based or model-based (``RepsSettings.model``).
+
+    Sample-based (``reps_gating_update``) it is stateless; model-based (``model_reps_update``)
+    its state is the reward model's posterior (A, b), updated by every batch.
+    """
 
     settings: RepsSettings = field(default_factory=RepsSettings)
     name: ClassVar[str] = "reps"
 
     def initial_state(self, weights: np.ndarray) -> State:  # noqa: D102
-        return {}
+        if self.settings.model == "none":
+            return {}
+        return _posterior_state(
+            LinearPosterior.prior(np.zeros_like(weights), self.settings.model_ridge)
+        )
 
     def update(  # noqa: D102
         self, weights: np.ndarray, state: State, batch: Batch, rng: np.random.Generator
     ) -> LearnerStep:
-        u = reps_gating_update(
-            weights,
-            batch.phi,
-            batch.actions,
-            batch.rewards,
-            self.settings,
-            sample_weights=batch.sample_weights,
-            constraint_phi=batch.constraint_phi,
-        )
+        if self.settings.model == "none":
+            u = reps_gating_update(
+                weights,
+                batch.phi,
+                batch.actions,
+                batch.rewards,
+                self.settings,
+                sample_weights=batch.sample_weights,
+                constraint_phi=batch.constraint_phi,
+            )
+        else:
+            posterior = _posterior(state).update(batch.phi, batch.actions, batch.rewards, 1.0)
+            state = _posterior_state(posterior)
+            u = model_reps_update(weights, posterior.mean, batch.stimuli, self.settings)
         diagnostics = {
             "kl": u.reps_kl,
             "eta": None if np.isnan(u.eta) else u.eta,
@@ -241,7 +254,7 @@ class RepsLearner:
             "skipped": u.skipped,
             "reason": u.reason,
         }
-        return LearnerStep(u.weights, {}, diagnostics)
+        return LearnerStep(u.weights, state, diagnostics)
 
     def final_weights(self, weights: np.ndarray, state: State) -> np.ndarray:  # noqa: D102
         return weights
