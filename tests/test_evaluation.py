@@ -150,3 +150,11 @@ class FakeBackend:
             p = success_probability(library, b.balls.position)[np.arange(len(b.indices)), b.indices]
             out.append(FakeOutcomes(np.where(b.balls.luck < p, 0, 1)))
         return out
+
+
+def test_the_result_says_how_the_primitives_were_chosen():
+    lib = FakeLibrary()
+    kw = dict(episodes=50, library=lib, source=FakeSource(), seed=1, backend=FakeBackend())
+    pol = initial_policy("distance", lib, temperature=0.05)
+    assert evaluate(pol, **kw).to_dict()["selection"] == "sampled"
+    assert evaluate(pol, options=EpisodeOptions(greedy=True), **kw).selection == "greedy"

@@ -110,7 +110,10 @@ def run(args: argparse.Namespace) -> int:
         print_json(result.to_dict())
         return 0
     lo, hi = result.ci95
-    print(f"policy {result.policy} on {result.source}, physics {result.physics}, seed {args.seed}")
+    print(
+        f"policy {result.policy} ({result.selection}) on {result.source}, "
+        f"physics {result.physics}, seed {args.seed}"
+    )
     print(
         f"success rate {result.success_rate:.4f} (95% CI {lo:.4f}-{hi:.4f}) over "
         f"{result.episodes} episodes, {result.episodes_per_second:.0f} episodes/s"

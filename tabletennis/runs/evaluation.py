@@ -9,6 +9,7 @@ its serves and its primitive choices from ``numpy.random.default_rng([s, b])`` (
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -164,6 +165,8 @@ class EvaluationResult:
         policy: the policy's name.
         source: where the balls came from.
         physics: the physics profile the episodes ran under.
+        selection: how the primitives were chosen: ``"sampled"`` from the gating, or
+            ``"greedy"`` (the most probable primitive).
     """
 
     episodes: int
@@ -178,6 +181,7 @@ class EvaluationResult:
     policy: str = ""
     source: str = ""
     physics: str = ""
+    selection: str = "sampled"
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-serialisable dict (NaN becomes None)."""
@@ -196,6 +200,7 @@ class EvaluationResult:
             "policy": self.policy,
             "source": self.source,
             "physics": self.physics,
+            "selection": self.selection,
         }
 
 
@@ -268,6 +273,7 @@ def evaluate(
     t0 = time.perf_counter()
     played = play_policy(policy, library, draw, backend=backend, options=options, progress=progress)
     seconds = time.perf_counter() - t0
-    return summarize(
+    result = summarize(
         played, policy.num_primitives, seconds, policy.name, source.describe(), source.physics
     )
+    return dataclasses.replace(result, selection="greedy" if options.greedy else "sampled")
