@@ -92,13 +92,15 @@ ENTROPY_BALLS = 500
 #: The screening rule of a stalled map cell (``compare_variants``): entropy (nats), success gap.
 STALL_ENTROPY = 0.5
 STALL_GAP = 0.1
-#: The REPS variants (TrainingConfig options; ``remedy`` is the README's remedy).
+#: The REPS variants (TrainingConfig options): the paper's sample-based REPS (``plain``) and its
+#: remedies, and model-based REPS (``model``: the linear reward model, at ``--model-epsilon``).
 VARIANTS = {
-    "plain": lambda a: {},
-    "remedy": lambda a: {"null_correction": True, "reuse": a.reuse},
-    "entropy": lambda a: {"entropy_loss": a.entropy_loss},
-    "null": lambda a: {"null_correction": True},
-    "reuse": lambda a: {"reuse": a.reuse},
+    "plain": lambda a: {"reps_model": "none"},
+    "model": lambda a: {"reps_model": "linear", "epsilon": a.model_epsilon},
+    "remedy": lambda a: {"reps_model": "none", "null_correction": True, "reuse": a.reuse},
+    "entropy": lambda a: {"reps_model": "none", "entropy_loss": a.entropy_loss},
+    "null": lambda a: {"reps_model": "none", "null_correction": True},
+    "reuse": lambda a: {"reps_model": "none", "reuse": a.reuse},
 }
 ALL_METHODS = [*VARIANTS, *(m for m in METHODS if m != "reps")]
 #: Grids of the calibrated initial gatings: distance temperatures (m²), lateral shifts (m).
@@ -207,19 +209,24 @@ def run_job(job: dict) -> dict:
     )
     result = train(config, library=library, backend=_backend())
     train_seconds = time.perf_counter() - t0
-    final = evaluate(
-        result.policy,
-        episodes=job["eval_episodes"],
-        library=library,
-        source=BallSource(launcher),
-        seed=EVAL_SEED + config.seed,
-        backend=_backend(),
+    final, final_greedy = (
+        evaluate(
+            result.policy,
+            episodes=job["eval_episodes"],
+            library=library,
+            source=BallSource(launcher),
+            seed=EVAL_SEED + config.seed,
+            backend=_backend(),
+            options=EpisodeOptions(greedy=greedy),
+        )
+        for greedy in (False, True)
     )
     return job | {
         "curve": [m["success_rate"] for m in result.metrics],
         "entropy": [m["entropy"] for m in result.metrics],
         "gating_kl": [m["gating_kl"] for m in result.metrics],
         "final": final.to_dict(),
+        "final_greedy": final_greedy.to_dict(),
         "final_entropy": gating_entropy(result.policy, launcher),
         "train_seconds": train_seconds,
         "seconds": time.perf_counter() - t0,
@@ -374,20 +381,28 @@ def seed_interval(values: list[float]) -> list[float]:
     return [float(x.mean() - half), float(x.mean() + half)]
 
 
-def summarize_runs(runs: list[dict]) -> dict:
+def final_rates(finals: list[dict], prefix: str) -> dict:
     """Final rates of a group of seeds: per seed, mean with t interval, pooled with Wilson."""
-    finals = [r["final"] for r in runs]
     rates = [f["success_rate"] for f in finals]
     succ, n = sum(f["successes"] for f in finals), sum(f["episodes"] for f in finals)
+    return {
+        f"{prefix}_per_seed": rates,
+        f"{prefix}_mean": float(np.mean(rates)),
+        f"{prefix}_ci95_over_seeds": seed_interval(rates),
+        f"{prefix}_pooled": succ / n,
+        f"{prefix}_ci95_pooled": list(wilson_interval(succ, n)),
+    }
+
+
+def summarize_runs(runs: list[dict]) -> dict:
+    """A group of seeds: curves, final rates sampled and greedy (on the same episodes)."""
+    greedy = [r["final_greedy"] for r in runs if "final_greedy" in r]
     return {
         "seeds": [r["config"]["seed"] for r in runs],
         "curves": [r["curve"] for r in runs],
         "entropy_curves": [r["entropy"] for r in runs],
-        "final_per_seed": rates,
-        "final_mean": float(np.mean(rates)),
-        "final_ci95_over_seeds": seed_interval(rates),
-        "final_pooled": succ / n,
-        "final_ci95_pooled": list(wilson_interval(succ, n)),
+        **final_rates([r["final"] for r in runs], "final"),
+        **(final_rates(greedy, "greedy") if len(greedy) == len(runs) else {}),
         "final_entropy_per_seed": [r["final_entropy"] for r in runs],
         "final_entropy": float(np.mean([r["final_entropy"] for r in runs])),
         "train_seconds": float(np.sum([r["train_seconds"] for r in runs])),
@@ -542,13 +557,14 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     add("--oracle-balls", type=int, default=200, help="the oracle's fixed balls per launcher")
     add("--epsilon", type=float, default=0.5, help="REPS's ε in the curves study")
     add("--reuse", type=int, default=2, help="the remedy's re-used iterations")
+    add("--model-epsilon", type=float, default=0.1, help="the KL bound of model-based REPS")
     add("--entropy-loss", type=float, default=0.1, help="the 'entropy' variant's bound")
     curves = parser.add_argument_group("curves study")
     curves.add_argument(
         "--methods",
         nargs="+",
         choices=ALL_METHODS,
-        default=["plain", "remedy", "reinforce", "enac", "thompson", "linucb"],
+        default=["plain", "model", "remedy", "reinforce", "enac", "thompson", "linucb"],
     )
     curves.add_argument(
         "--curve-inits", nargs="+", default=["uniform"], help="initial gatings (as --map-inits)"
@@ -763,9 +779,15 @@ def print_summary(doc: dict) -> None:
             )
         for method, s in doc["curves"].get(la, {}).items():
             lo, hi = s["final_ci95_over_seeds"]
+            greedy = ""
+            if "greedy_mean" in s:
+                glo, ghi = s["greedy_ci95_over_seeds"]
+                greedy = f", greedy {s['greedy_mean']:.3f} [{glo:.3f}, {ghi:.3f}]"
+            early = [c[3] for c in s["curves"] if len(c) > 3]
+            at_800 = f"; training {np.mean(early):.3f} at iteration 4" if early else ""
             print(
-                f"  {method}: final {s['final_mean']:.3f} [{lo:.3f}, {hi:.3f}] over "
-                f"{len(s['seeds'])} seeds; entropy {s['final_entropy']:.2f}"
+                f"  {method}: final sampled {s['final_mean']:.3f} [{lo:.3f}, {hi:.3f}]{greedy} "
+                f"over {len(s['seeds'])} seeds; entropy {s['final_entropy']:.2f}{at_800}"
             )
         for variant, specs in doc["map"].get(la, {}).items():
             for spec, cells in sorted(specs.items()):
