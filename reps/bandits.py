@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from reps.validation import check_finite_array, check_positive
+
 
 @dataclass(frozen=True)
 class LinearPosterior:
@@ -30,9 +32,8 @@ class LinearPosterior:
     @classmethod
     def prior(cls, mean: np.ndarray, prior_precision: float) -> LinearPosterior:
         """The prior θ_i ~ N(mean_i, λ⁻¹ I) of every arm; ``mean`` is (K, D)."""
-        if not prior_precision > 0:
-            raise ValueError(f"prior precision must be > 0, got {prior_precision}")
-        mean = np.asarray(mean, dtype=float)
+        prior_precision = check_positive("prior precision", prior_precision)
+        mean = check_finite_array("mean", mean, 2)
         k, d = mean.shape
         return cls(np.tile(prior_precision * np.eye(d), (k, 1, 1)), prior_precision * mean)
 
@@ -55,9 +56,19 @@ class LinearPosterior:
         Returns:
             The new ``LinearPosterior``.
         """
-        if not noise_variance > 0:
-            raise ValueError(f"noise variance must be > 0, got {noise_variance}")
-        k = self.shift.shape[0]
+        noise_variance = check_positive("noise variance", noise_variance)
+        k, d = self.shift.shape
+        phi = check_finite_array("phi", phi, 2)
+        rewards = check_finite_array("rewards", rewards, 1)
+        arms = np.asarray(arms)
+        if phi.shape[1] != d or arms.shape != (len(phi),) or rewards.shape != (len(phi),):
+            raise ValueError(
+                f"phi {phi.shape}, arms {arms.shape} and rewards {rewards.shape} disagree (D = {d})"
+            )
+        if arms.size and not (
+            np.issubdtype(arms.dtype, np.integer) and arms.min() >= 0 and arms.max() < k
+        ):
+            raise ValueError(f"arms must be integers in [0, {k})")
         onehot = np.zeros((len(arms), k))
         onehot[np.arange(len(arms)), arms] = 1.0
         gram = np.einsum("nk,nd,ne->kde", onehot, phi, phi)

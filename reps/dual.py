@@ -26,6 +26,13 @@ import scipy.sparse as sp
 from scipy.optimize import minimize
 
 from reps.softmax import softmax
+from reps.validation import (
+    check_distribution,
+    check_epsilon,
+    check_finite_array,
+    check_log_weights,
+    check_positive,
+)
 
 ETA_BOUNDS: tuple[float, float] = (1e-8, 1e8)
 """Bounds on the temperature in units of the returns, η/s (s from :func:`return_units`): an
@@ -56,7 +63,12 @@ def dual_weights(delta: np.ndarray, eta: float, log_q: np.ndarray) -> np.ndarray
 
     Returns:
         The weights (M,), summing to 1.
+
+    Raises:
+        ValueError: η not finite and > 0, or log q with NaN, +inf or no finite entry.
     """
+    eta = check_positive("eta", eta)
+    log_q = check_log_weights("log_q", log_q, np.shape(delta)[0] if np.ndim(delta) else None)
     return softmax(log_q + (delta - np.max(delta[np.isfinite(log_q)])) / eta)
 
 
@@ -70,14 +82,32 @@ def actor_update(prior_policy: np.ndarray, delta: np.ndarray, eta: float) -> np.
 
     Returns:
         The new policy (S, A).
+
+    Raises:
+        ValueError: η not finite and > 0, a prior with NaN or negative entries, or shapes
+            that differ.
     """
+    eta = check_positive("eta", eta)
+    prior_policy = np.asarray(prior_policy, dtype=np.float64)
+    if np.any(np.isnan(prior_policy)) or np.any(prior_policy < 0):
+        raise ValueError("prior_policy must hold non-negative probabilities")
+    if np.shape(delta) != prior_policy.shape:
+        raise ValueError(f"delta {np.shape(delta)} and prior_policy {prior_policy.shape} differ")
     with np.errstate(divide="ignore"):
         z = np.log(prior_policy) + delta / eta
     return softmax(z)
 
 
 def kl_divergence(p: np.ndarray, q: np.ndarray) -> float:
-    """KL(p ‖ q) = Σ p log(p / q) over the support of p (0 log 0 = 0)."""
+    """KL(p ‖ q) = Σ p log(p / q) over the support of p (0 log 0 = 0).
+
+    Raises:
+        ValueError: p or q not a distribution (NaN, negative, not summing to 1), shapes differ.
+    """
+    p = check_distribution("p", p, atol=1e-6)
+    q = check_distribution("q", q, atol=1e-6)
+    if p.shape != q.shape:
+        raise ValueError(f"p {p.shape} and q {q.shape} differ")
     support = p > 0
     return float(np.sum(p[support] * (np.log(p[support]) - np.log(q[support]))))
 
@@ -106,7 +136,40 @@ def reps_dual(
 
     Returns:
         ``(g, grad)`` with ``grad = [Σ p L + λθ, ε − KL(p‖q)]``.
+
+    Raises:
+        ValueError: η (the last parameter) not finite and > 0, ε not finite and > 0, λ < 0,
+            non-finite rewards, or log q with NaN, +inf or no finite entry.
     """
+    params = np.asarray(params, dtype=np.float64)
+    if params.ndim != 1 or params.shape[0] < 1:
+        raise ValueError(f"params must be [theta..., eta] (1-D), got shape {params.shape}")
+    check_positive("eta", params[-1])
+    base = check_finite_array("base", base, 1)
+    if differences.shape[0] != base.shape[0] or differences.shape[1] != params.shape[0] - 1:
+        raise ValueError(
+            f"differences {differences.shape} disagree with base {base.shape} and "
+            f"params {params.shape}"
+        )
+    return _reps_dual(
+        params,
+        base,
+        differences,
+        check_log_weights("log_q", log_q, base.shape[0]),
+        check_epsilon(epsilon),
+        check_positive("ridge", ridge, allow_zero=True),
+    )
+
+
+def _reps_dual(
+    params: np.ndarray,
+    base: np.ndarray,
+    differences: Any,
+    log_q: np.ndarray,
+    epsilon: float,
+    ridge: float,
+) -> tuple[float, np.ndarray]:
+    """:func:`reps_dual` without its input checks: the optimiser's objective (any η it tries)."""
     theta, eta = params[:-1], float(params[-1])
     delta = bellman_errors(theta, base, differences)
     finite = np.isfinite(log_q)
@@ -152,6 +215,7 @@ def contextual_dual(
         ``(g, grad)`` with ``grad = [φ̄ − Σ p φ, ε − KL(p‖q)]``.
     """
     phi_bar = np.exp(log_q) @ features
+    features = check_finite_array("features", features, 2)
     value, grad = reps_dual(params, returns, -features, log_q, epsilon)
     grad[:-1] += phi_bar
     return value + float(params[:-1] @ phi_bar), grad
@@ -326,7 +390,7 @@ def solve_dual(
     The dual is solved for the normalised rewards (base − m)/s (m, s from :func:`return_units`):
     with θ = s θₙ, η = s ηₙ and λₙ = s λ, δ = s δₙ + m and g = s gₙ + m, so the solution does not
     depend on the rewards' scale or offset and every tolerance is relative. ηₙ is bounded to
-    ``ETA_BOUNDS`` (η to s times them). Inputs are assumed validated (see ``reps.validation``).
+    ``ETA_BOUNDS`` (η to s times them).
 
     Args:
         base: the parameter-free part of the Bellman errors (M,).
@@ -341,14 +405,28 @@ def solve_dual(
 
     Returns:
         The :class:`DualSolution`.
+
+    Raises:
+        ValueError: ε not finite and > 0, q not a distribution, non-finite rewards, λ < 0,
+            shapes that disagree, or a non-positive iteration limit.
     """
+    epsilon = check_epsilon(epsilon)
+    base = check_finite_array("base", base, 1)
+    q = check_distribution("q", q, atol=1e-6)
+    ridge = check_positive("ridge", ridge, allow_zero=True)
+    if q.shape != base.shape or differences.shape[0] != base.shape[0]:
+        raise ValueError(
+            f"base {base.shape}, q {q.shape} and differences {differences.shape} disagree"
+        )
+    if not (isinstance(max_iterations, int) and max_iterations > 0):
+        raise ValueError(f"max_iterations must be a positive integer, got {max_iterations!r}")
     d = differences.shape[1]
     log_q = _log_q(q)
     shift, unit = return_units(base, q)
     base_n = (0.5 * base - 0.5 * shift) / (0.5 * unit)  # halved: no overflow near 1e308
     args = (base_n, differences, log_q, epsilon, ridge * unit)
     result = minimize(
-        reps_dual,
+        _reps_dual,
         _starting_point(base_n, differences, epsilon, q, unit, theta0, eta0),
         args=args,
         jac=True,
@@ -359,7 +437,7 @@ def solve_dual(
     x = result.x.copy()
     if ETA_BOUNDS[0] * (1 + 1e-9) < x[-1] < ETA_BOUNDS[1] * (1 - 1e-6):
         x[-1] = _bound_eta(float(x[-1]), x[:-1], base_n, differences, log_q, q, epsilon)
-    value_n, grad = reps_dual(x, *args)
+    value_n, grad = _reps_dual(x, *args)
     theta_n, eta_n = x[:-1], float(x[-1])
     weights = dual_weights(bellman_errors(theta_n, base_n, differences), eta_n, log_q)
     # eta at its upper bound means the stationarity constraints cannot be met within KL <= eps

@@ -17,7 +17,7 @@ import scipy.sparse as sp
 from scipy.optimize import linprog
 from scipy.sparse.csgraph import connected_components
 
-from reps.softmax import inverse_cdf_sample
+from reps.softmax import unchecked_inverse_cdf_sample
 from reps.validation import check_distribution, check_finite_array
 
 
@@ -279,8 +279,8 @@ def simulate(
     s = np.asarray(start_states, dtype=int).copy()
     ar = np.arange(runs)
     for t in range(n_steps):
-        a = inverse_cdf_sample(policy_cdf[ar, s], rng.random(runs))
-        n = inverse_cdf_sample(mdp.cumulative_transitions[s, a], rng.random(runs))
+        a = unchecked_inverse_cdf_sample(policy_cdf[ar, s], rng.random(runs))
+        n = unchecked_inverse_cdf_sample(mdp.cumulative_transitions[s, a], rng.random(runs))
         out["s"][:, t], out["a"][:, t], out["n"][:, t] = s, a, n
         rewards[:, t] = mdp.R[s, a]
         s = n
@@ -309,9 +309,9 @@ def sample_stationary(
     runs = policies.shape[0]
     u = rng.random((3, runs * n_samples))
     run_index = np.repeat(np.arange(runs), n_samples)
-    s = inverse_cdf_sample(np.cumsum(state_distributions, axis=1)[run_index], u[0])
-    a = inverse_cdf_sample(np.cumsum(policies, axis=2)[run_index, s], u[1])
-    n = inverse_cdf_sample(mdp.cumulative_transitions[s, a], u[2])
+    s = unchecked_inverse_cdf_sample(np.cumsum(state_distributions, axis=1)[run_index], u[0])
+    a = unchecked_inverse_cdf_sample(np.cumsum(policies, axis=2)[run_index, s], u[1])
+    n = unchecked_inverse_cdf_sample(mdp.cumulative_transitions[s, a], u[2])
     shape = (runs, n_samples)
     return Transitions(
         s.reshape(shape), a.reshape(shape), mdp.R[s, a].reshape(shape), n.reshape(shape)

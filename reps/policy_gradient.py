@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from reps.softmax import log_softmax
+from reps.validation import check_positive
 
 
 def minimum_variance_baseline(sum_sq: np.ndarray, sum_sq_return: np.ndarray) -> np.ndarray:
@@ -200,7 +201,13 @@ def natural_step(direction: np.ndarray, curvature: float, step_size: float) -> n
 
     Returns:
         δ, the shape of ``direction``; zero when wᵀ F w = 0.
+
+    Raises:
+        ValueError: η not finite and > 0, or a curvature that is NaN or infinite.
     """
+    step_size = check_positive("step_size", step_size)
+    if not np.isfinite(curvature):
+        raise ValueError(f"curvature must be finite, got {curvature}")
     if not curvature > 0:
         return np.zeros_like(direction)
     return direction * (step_size / np.sqrt(curvature))

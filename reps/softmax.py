@@ -33,6 +33,8 @@ from scipy.optimize import minimize
 from scipy.sparse import csr_array
 from scipy.special import logsumexp
 
+from reps.validation import check_probability_rows
+
 LogSoftmaxMethod = Literal["shift", "logsumexp"]
 FitForm = Literal["partition", "log_probabilities"]
 
@@ -110,7 +112,11 @@ def sample_categorical(probabilities: np.ndarray, rng: np.random.Generator) -> n
 
     Returns:
         (N,) int64 indices in [0, K).
+
+    Raises:
+        ValueError: NaN, infinite or negative probabilities, or a row of zeros.
     """
+    probabilities = check_probability_rows("probabilities", probabilities)
     u = rng.random(probabilities.shape[0])
     cdf = np.cumsum(probabilities, axis=1)
     idx = np.sum(cdf < (u * cdf[:, -1])[:, None], axis=1)
@@ -126,7 +132,20 @@ def inverse_cdf_sample(cumulative: np.ndarray, u: np.ndarray) -> np.ndarray:
 
     Returns:
         (N,) indices in [0, K).
+
+    Raises:
+        ValueError: NaN in ``cumulative``, draws outside [0, 1), or shapes that disagree.
     """
+    cumulative, u = np.asarray(cumulative, dtype=np.float64), np.asarray(u, dtype=np.float64)
+    if cumulative.ndim != 2 or u.shape != (cumulative.shape[0],):
+        raise ValueError(f"cumulative (N, K) and u (N,) disagree: {cumulative.shape}, {u.shape}")
+    if np.any(np.isnan(cumulative)) or not np.all((u >= 0) & (u < 1)):
+        raise ValueError("cumulative must hold no NaN and u must lie in [0, 1)")
+    return unchecked_inverse_cdf_sample(cumulative, u)
+
+
+def unchecked_inverse_cdf_sample(cumulative: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """:func:`inverse_cdf_sample` without its input checks, for a simulator's inner loop."""
     idx = (u[:, None] >= cumulative).sum(axis=1)
     return np.minimum(idx, cumulative.shape[1] - 1)
 
@@ -140,7 +159,15 @@ def gumbel_max_sample(logits: np.ndarray, rng: np.random.Generator) -> np.ndarra
 
     Returns:
         (N,) indices in [0, K).
+
+    Raises:
+        ValueError: logits with NaN or +inf, or a row without a finite entry.
     """
+    logits = np.asarray(logits, dtype=np.float64)
+    if logits.ndim != 2 or np.any(np.isnan(logits)) or np.any(logits == np.inf):
+        raise ValueError("logits must be (N, K) without NaN or +inf")
+    if logits.shape[0] and not np.all(np.any(np.isfinite(logits), axis=1)):
+        raise ValueError("logits has a row without a finite entry")
     return np.argmax(logits - np.log(-np.log(rng.random(logits.shape))), axis=1)
 
 
@@ -350,6 +377,16 @@ def fit_weighted_logistic(
 # ---------------------------------------------------------------------------------------------
 
 
+def _check_log_probabilities(*arrays: np.ndarray) -> None:
+    """ValueError unless the arrays are (N, K) of one shape without NaN or +inf."""
+    shapes = {np.shape(a) for a in arrays}
+    if len(shapes) != 1 or len(next(iter(shapes))) != 2:
+        raise ValueError(f"log-probabilities must be (N, K) arrays of one shape, got {shapes}")
+    for a in arrays:
+        if np.any(np.isnan(a)) or np.any(np.asarray(a) > 1e-9):
+            raise ValueError("log-probabilities must be <= 0 and not NaN")
+
+
 def mean_kl(log_p_new: np.ndarray, log_p_old: np.ndarray) -> float:
     """Mean over stimuli of KL(new ‖ old) = Σ_i π_new log(π_new / π_old), from log-probabilities.
 
@@ -359,7 +396,11 @@ def mean_kl(log_p_new: np.ndarray, log_p_old: np.ndarray) -> float:
 
     Returns:
         The mean KL divergence (nats).
+
+    Raises:
+        ValueError: shapes that differ or NaN log-probabilities.
     """
+    _check_log_probabilities(log_p_new, log_p_old)
     return float(np.mean(np.sum(np.exp(log_p_new) * (log_p_new - log_p_old), axis=1)))
 
 
@@ -371,7 +412,11 @@ def mean_entropy(log_p: np.ndarray) -> float:
 
     Returns:
         The mean entropy (nats).
+
+    Raises:
+        ValueError: NaN log-probabilities.
     """
+    _check_log_probabilities(log_p)
     return float(np.mean(-np.sum(np.exp(log_p) * log_p, axis=1)))
 
 

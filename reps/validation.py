@@ -104,3 +104,57 @@ def check_distribution(
     if abs(total - 1.0) > atol:
         raise ValueError(f"{name} sums to {total:.10g}, not 1: not a distribution")
     return array / total
+
+
+def check_positive(name: str, value: object, *, allow_zero: bool = False) -> float:
+    """Return ``value`` as a float after checking that it is finite and > 0 (or >= 0).
+
+    Raises:
+        ValueError: naming ``name`` when the value is not a number, not finite or out of range.
+    """
+    try:
+        number = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if not np.isfinite(number) or number < 0.0 or (number == 0.0 and not allow_zero):
+        raise ValueError(f"{name} must be finite and {'>=' if allow_zero else '>'} 0, got {value}")
+    return number
+
+
+def check_log_weights(name: str, log_weights: object, n: int | None = None) -> np.ndarray:
+    """Return log-weights (1-D) after checking: no NaN, no +inf, at least one finite entry.
+
+    ``-inf`` (a zero weight) is allowed.
+
+    Raises:
+        ValueError: naming ``name``.
+    """
+    array = np.asarray(log_weights, dtype=np.float64)
+    if array.ndim != 1 or (n is not None and array.shape[0] != n):
+        want = f"({n},)" if n is not None else "1-D"
+        raise ValueError(f"{name} must have shape {want}, got {array.shape}")
+    if np.any(np.isnan(array)) or np.any(array == np.inf):
+        raise ValueError(f"{name} contains NaN or +infinity")
+    if not np.any(np.isfinite(array)):
+        raise ValueError(f"{name} has no finite entry: every weight is zero")
+    return array
+
+
+def check_probability_rows(name: str, values: object) -> np.ndarray:
+    """Return (N, K) non-negative finite weights whose every row has a positive sum.
+
+    Rows need not be normalised (a sampler scales each draw by its row's total).
+
+    Raises:
+        ValueError: naming ``name`` and the fault (NaN, a negative entry, an all-zero row).
+    """
+    array = np.asarray(values, dtype=np.float64)
+    if array.ndim != 2 or array.shape[1] == 0:
+        raise ValueError(f"{name} must have shape (N, K) with K >= 1, got {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} contains NaN or infinite values")
+    if np.any(array < 0):
+        raise ValueError(f"{name} has negative entries (min {array.min():g})")
+    if array.shape[0] and not np.all(array.sum(axis=1) > 0):
+        raise ValueError(f"{name} has a row of zeros: not a distribution")
+    return array

@@ -1,7 +1,8 @@
 """The one way the project writes a file: atomically (temporary file, fsync, rename).
 
 A file written here is either its old self or complete, never torn: the bytes go to a hidden
-temporary file in the same folder, which is flushed to disk and then renamed over the final name.
+temporary file in the same folder, which is flushed to disk and then renamed over the final name
+(a symbolic link's target when the final name is a link: the link stays).
 The temporary file's name is unmistakably ours and names the writer's process:
 ``.NAME.tabletennis-PID-XXXX.tmp`` (plus the writer's suffix, e.g. ``.png``). A process killed
 before the rename leaves only the temporary file, which ``remove_stale_temporaries`` clears once
@@ -20,6 +21,7 @@ import errno
 import glob
 import os
 import re
+import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -64,6 +66,24 @@ def temporary_prefix(path: Path) -> str:
     return f".{path.name}{TEMPORARY_MARKER}{os.getpid()}-"
 
 
+def write_target(path: str | os.PathLike) -> Path:
+    """The file a write of ``path`` replaces: ``path``, or the file a symbolic link names.
+
+    Writing through a link replaces the link's target (as an editor does), so the link stays a
+    link and its target is never left stale beside a new regular file.
+
+    Raises:
+        OSError: a symbolic link loop (``filename`` set).
+    """
+    path = Path(path)
+    if not path.is_symlink():
+        return path
+    try:
+        return Path(os.path.realpath(path, strict=False))
+    except OSError as exc:
+        raise _named(exc, path) from exc
+
+
 @contextlib.contextmanager
 def atomic_output(path: str | os.PathLike, suffix: str = "") -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success it replaces ``path`` atomically.
@@ -84,7 +104,7 @@ def atomic_output(path: str | os.PathLike, suffix: str = "") -> Iterator[Path]:
     Raises:
         OSError: the file cannot be written; its ``filename`` is always set.
     """
-    path = Path(path)
+    path = write_target(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         remove_stale_temporaries(path.parent, path.name)  # a killed writer's, of this file
@@ -215,10 +235,11 @@ def check_writable_folder(folder: str | os.PathLike, what: str) -> None:
 class FolderLock:
     """An exclusive lock on a folder while one process writes it (``with FolderLock(dir): ...``).
 
-    The lock is the file ``DIR/.tabletennis.lock``, created with the owner's process id and held
-    with ``flock``: the kernel releases it when the owner dies, however it dies, so a lock file
-    left by a dead process is recognised as stale (and taken over). It is removed on a normal
-    exit. A second writer gets ``UsageError`` naming the owner's pid.
+    The lock is the file ``DIR/.tabletennis.lock``, created exclusively (never through a
+    symbolic link) with the owner's process id and held with ``flock``: the kernel releases it
+    when the owner dies, however it dies, so a lock file left by a dead process is recognised as
+    stale (and taken over). It is removed on a normal exit. A second writer gets ``UsageError``
+    naming the owner's pid.
 
     Args:
         folder: the folder to lock (must exist).
@@ -238,12 +259,42 @@ class FolderLock:
             return "another process"
         return f"process {text}" if text.isdigit() else "another process"
 
+    def _open(self) -> int:
+        """Open the lock file: created exclusively, or an existing regular file of ours.
+
+        Never through a symbolic link (``O_NOFOLLOW``), never a file with other names (hard
+        links): writing the pid there would overwrite someone else's file.
+        """
+        flags = os.O_RDWR | os.O_CLOEXEC | os.O_NOFOLLOW
+        try:
+            return os.open(self.path, flags | os.O_CREAT | os.O_EXCL, FILE_MODE)
+        except FileExistsError:
+            pass
+        except OSError as exc:
+            raise _named(exc, self.path) from exc
+        try:
+            fd = os.open(self.path, flags)
+        except FileNotFoundError:  # its owner removed it meanwhile: create it again
+            return self._open()
+        except OSError as exc:
+            if exc.errno == errno.ELOOP:  # a symbolic link
+                raise UsageError(
+                    f"{self.path} is a symbolic link, not a lock file: remove it"
+                ) from None
+            raise _named(exc, self.path) from exc
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode) or info.st_nlink != 1:
+            os.close(fd)
+            raise UsageError(f"{self.path} is not a lock file of ours (a link or special file): "
+                             "remove it")  # fmt: skip
+        return fd
+
     def acquire(self) -> None:
         """Take the lock or raise ``UsageError`` (a live owner) / ``OSError`` (the folder)."""
         import fcntl
 
         while True:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, FILE_MODE)
+            fd = self._open()
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError as exc:

@@ -120,6 +120,14 @@ def _show_warnings() -> None:
         logger.propagate = False
 
 
+def _printable_names(stream) -> None:
+    """Let ``stream`` print any file name: bytes that are not UTF-8 become backslash escapes."""
+    try:
+        stream.reconfigure(errors="backslashreplace")
+    except (AttributeError, ValueError, OSError):  # not a text file of the io module
+        pass
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the process exit code."""
     _show_warnings()
@@ -129,6 +137,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{parser.prog} {args.command}: error: standard output is closed", file=sys.stderr)
         return EXIT_USAGE
     real_stdout = sys.stdout
+    _printable_names(real_stdout)
     sys.stdout = _GuardedStdout(real_stdout)
     try:
         code = int(args._run(args) or EXIT_OK)

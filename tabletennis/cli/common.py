@@ -9,14 +9,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
-import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from tabletennis.base.errors import StdoutError, UsageError
 from tabletennis.base.files import check_writable_folder
+from tabletennis.base.limits import MAX_COUNT, check_utf8_path, strict_json
+from tabletennis.base.limits import check_memory as check_memory  # re-exported
 from tabletennis.base.options import OPTION
 from tabletennis.physics.profiles import DEFAULT_PROFILE, PROFILES
 
@@ -42,9 +42,13 @@ def _number(text: str, cast, accept, unparsable: str, out_of_range: str):
 
 
 def positive_int(text: str) -> int:
-    """An argparse type: an integer > 0."""
+    """An argparse type: a count, an integer from 1 to ``MAX_COUNT`` (larger: years of work)."""
     message = "expected a positive integer"
-    return _number(text, int, lambda v: v > 0, message, message + ", got {value}")
+    too_many = f"expected a positive integer of at most {MAX_COUNT} (more would run for years)"
+    value = _number(text, int, lambda v: v > 0, message, message + ", got {value}")
+    if value > MAX_COUNT:
+        raise argparse.ArgumentTypeError(f"{too_many}, got {value}")
+    return value
 
 
 def non_negative_int(text: str) -> int:
@@ -79,25 +83,6 @@ def bounded_float(low: float, high: float, why: str = ""):
 
 #: Most simulation threads (MuJoCo's thread pool holds at most 128).
 MAX_THREADS = 128
-
-
-def check_memory(needed: float, what: str, limit_hint: str) -> None:
-    """Raise ``UsageError`` before allocating when ``needed`` bytes exceed the available memory.
-
-    Args:
-        needed: estimated bytes.
-        what: what needs it (e.g. ``"--episodes 1000000"``).
-        limit_hint: what sets the need, for the message (e.g. the memory per episode).
-    """
-    try:
-        available = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):  # not on this system: no check
-        return
-    if needed > available:
-        raise UsageError(
-            f"{what} needs about {needed / 1e9:.3g} GB of memory, {available / 1e9:.3g} GB are "
-            f"available ({limit_hint})"
-        )
 
 
 def non_negative_float(text: str) -> float:
@@ -324,6 +309,10 @@ def output_path(text: str) -> Path:
     """An argparse type: a path to write (not empty: ``--out ""`` would mean this folder)."""
     if not text.strip():
         raise argparse.ArgumentTypeError("expected a path, got an empty one")
+    try:
+        check_utf8_path(text, "the file name")
+    except UsageError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
     return Path(text)
 
 
@@ -388,7 +377,7 @@ def print_json(obj: Any) -> None:
     if sys.stdout is None:
         raise StdoutError("standard output is closed")
     try:
-        sys.stdout.write(json.dumps(obj, sort_keys=False) + "\n")
+        sys.stdout.write(strict_json(obj, sort_keys=False) + "\n")
         sys.stdout.flush()
     except BrokenPipeError:
         raise

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 
 from tabletennis.base.defaults import DEFAULT_TEMPERATURE
 from tabletennis.base.errors import UsageError
+from tabletennis.base.limits import check_episodes
 from tabletennis.cli.common import (
     LazyBar,
     add_backend_arguments,
@@ -89,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
     saved = GatingPolicy.load(args.policy) if args.policy is not None else None
     library = library_from_args(args)
     policy = load_policy(args, library, saved)
+    check_episodes(args.episodes, policy.features.dim, f"--episodes {args.episodes}")
     source = ball_source_from_args(args)
     backend = backend_from_args(args)
     bar = LazyBar(lambda: progress_bar(args.episodes, "evaluating", disable=args.json))

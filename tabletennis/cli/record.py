@@ -152,8 +152,13 @@ def recording_bytes(episodes: int, stride: int) -> float:
 
 def _check_size(args: argparse.Namespace, stride: int) -> None:
     """Refuse, before any work, a recording that cannot fit in memory."""
-    if args.first_failures:
-        return  # at most one episode per outcome is recorded
+    if args.first_failures:  # of the episodes played, at most one per outcome is recorded
+        from tabletennis.base.limits import check_episodes
+        from tabletennis.policy.features import StimulusFeatures
+
+        what = f"--first-failures {args.first_failures}"
+        check_episodes(args.first_failures, StimulusFeatures().dim, what)
+        return
     per_episode = recording_bytes(1, stride)
     check_memory(
         per_episode * args.episodes,

@@ -85,6 +85,11 @@ def run(args: argparse.Namespace) -> int:
     from tabletennis.learning.training import train
 
     config = config_from_args(args)
+    if not args.resume:  # a resumed run's counts are checked with its checkpoint
+        from tabletennis.learning.checkpoints import check_run_size
+        from tabletennis.policy.features import StimulusFeatures
+
+        check_run_size(config, StimulusFeatures().dim, "train")
     backend = backend_from_args(args)  # Ray connects on the first batch, after the checks
     bar = LazyBar(
         lambda: progress_bar(config.iterations, "training", unit="iteration", disable=args.json)

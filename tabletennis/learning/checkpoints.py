@@ -29,6 +29,7 @@ from tabletennis.base.files import (
     check_writable_folder,
     remove_stale_temporaries,
 )
+from tabletennis.base.limits import MAX_COUNT, check_episodes, strict_json
 from tabletennis.base.schema import (
     parse_json,
     require_array,
@@ -74,20 +75,64 @@ def _buffer_to_json(buffer: list[dict[str, np.ndarray]]) -> list[dict[str, list]
     return [{k: v.tolist() for k, v in entry.items()} for entry in buffer]
 
 
-def _buffer_from_json(data: Any, source: str, dim: int) -> list[dict[str, np.ndarray]]:
-    """The re-use buffer of a checkpoint, every field checked (``UsageError`` naming it)."""
+def _buffer_from_json(
+    data: Any, source: str, policy: GatingPolicy, keep: int
+) -> list[dict[str, np.ndarray]]:
+    """The re-use buffer of a checkpoint, every field checked (``UsageError`` naming it).
+
+    Each entry holds the samples of one iteration: features of the policy's dimension, actions
+    that index its primitives, finite rewards and log-probabilities ≤ 0; at most ``keep``
+    entries (the run's re-use plus one).
+    """
+    entries = require_list(data, "buffer", source)
+    if len(entries) > keep:
+        raise UsageError(
+            f"{source} is malformed: field 'buffer' holds {len(entries)} iterations, the run "
+            f"keeps at most {keep}"
+        )
     out = []
-    for i, entry in enumerate(require_list(data, "buffer", source)):
+    for i, entry in enumerate(entries):
         entry = require_mapping(entry, f"buffer[{i}]", source)
-        phi = require_array(entry.get("phi"), f"buffer[{i}].phi", source, (None, dim))
+        phi = require_array(
+            entry.get("phi"), f"buffer[{i}].phi", source, (None, policy.features.dim)
+        )
         n = len(phi)
         actions = require_array(
             entry.get("actions"), f"buffer[{i}].actions", source, (n,), integer=True
         )
+        if n and not (actions.min() >= 0 and actions.max() < policy.num_primitives):
+            raise UsageError(
+                f"{source} is malformed: field 'buffer[{i}].actions' must be primitives 0 to "
+                f"{policy.num_primitives - 1}, found {actions.min()}..{actions.max()}"
+            )
         reward = require_array(entry.get("reward"), f"buffer[{i}].reward", source, (n,))
         log_prob = require_array(entry.get("log_prob"), f"buffer[{i}].log_prob", source, (n,))
+        if np.any(log_prob > 0):
+            raise UsageError(
+                f"{source} is malformed: field 'buffer[{i}].log_prob' must be <= 0 "
+                "(log-probabilities)"
+            )
         out.append({"phi": phi, "actions": actions, "reward": reward, "log_prob": log_prob})
     return out
+
+
+def check_run_size(config: TrainingConfig, feature_dim: int, source: str) -> None:
+    """Refuse, before any work, a run whose counts exceed ``MAX_COUNT`` or the memory.
+
+    An iteration holds its episodes and those of the ``reuse`` iterations before it.
+
+    Args:
+        config: the run's configuration.
+        feature_dim: the gating's feature dimension D.
+        source: where the counts come from, for the message (an option or a checkpoint).
+    """
+    for name in ("iterations", "episodes_per_iteration", "batch_size", "record_episodes"):
+        value = getattr(config, name)
+        if value > MAX_COUNT:
+            raise UsageError(f"{source}: {name} must be at most {MAX_COUNT}, got {value}")
+    held = config.episodes_per_iteration * (config.reps.reuse + 1)
+    what = f"{source}: {config.episodes_per_iteration} episodes per iteration"
+    check_episodes(held, feature_dim, what)
 
 
 def file_fingerprint(path: str | Path) -> str:
@@ -130,9 +175,9 @@ def write_checkpoint(
     if state.iteration > 0:  # the first checkpoint only marks the folder as a run's
         state.policy.save(out / "checkpoints" / f"policy_{state.iteration:04d}.json")
         atomic_write_text(
-            out / "metrics.jsonl", "".join(json.dumps(m) + "\n" for m in state.metrics)
+            out / "metrics.jsonl", "".join(strict_json(m) + "\n" for m in state.metrics)
         )
-    atomic_write_text(out / "checkpoint.json", json.dumps(doc) + "\n")
+    atomic_write_text(out / "checkpoint.json", strict_json(doc) + "\n")
 
 
 def checkpoint_document(out: Path) -> dict[str, Any]:
@@ -226,14 +271,15 @@ def read_checkpoint(out: Path, config: TrainingConfig) -> RunState:
                 f"{source} is malformed: field 'metrics' must hold one object per iteration "
                 f"({iteration}), numbered from 0"
             )
+        check_run_size(config, policy.features.dim, source)
         template = config.learner().initial_state(policy.weights)
         return RunState(
             iteration=iteration,
             policy=policy,
             initial=initial,
             metrics=metrics,
-            buffer=_buffer_from_json(doc.get("buffer"), source, policy.features.dim),
-            learner_state=state_from_json(doc.get("learner_state", {}), template),
+            buffer=_buffer_from_json(doc.get("buffer"), source, policy, config.reps.reuse + 1),
+            learner_state=state_from_json(doc.get("learner_state", {}), template, source),
         )
     except (KeyError, TypeError, AttributeError) as exc:
         raise UsageError(f"checkpoint {path} is malformed: missing or bad field {exc}") from None

@@ -12,20 +12,41 @@ The defaults of the meta-parameters other than REPS's are the values chosen by
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 from tabletennis.base.defaults import tuned_default
 from tabletennis.base.errors import UsageError
+from tabletennis.base.limits import check_count, check_range
 from tabletennis.base.options import option
 
 #: The reward models of REPS (``RepsSettings.model``).
 REPS_MODELS = ("none", "linear")
 
+#: The range of each meta-parameter, (low, high, low included): inside it an update stays
+#: finite, its linear algebra well conditioned (a prior precision, a noise variance or a ridge
+#: from 10⁻⁴ to 10⁴ keeps A = λ I + Σ φ φᵀ / σ² invertible in float64) and its weights
+#: readable by ``GatingPolicy`` (the learners also refuse to write weights that diverged).
+RANGES: dict[str, tuple[float, float, bool]] = {
+    "epsilon": (0.0, 100.0, False),
+    "l2": (0.0, 1e6, True),
+    "entropy_loss": (0.0, 100.0, True),
+    "model_ridge": (1e-4, 1e4, True),
+    "learning_rate": (0.0, 1e4, False),
+    "step_size": (0.0, 10.0, False),
+    "temperature": (1e-4, 1e4, True),
+    "prior_precision": (1e-4, 1e4, True),
+    "noise_variance": (1e-4, 1e4, True),
+    "alpha": (0.0, 1e4, True),
+    "ridge": (1e-4, 1e4, True),
+}
+#: The most previous iterations REPS re-uses (each held in memory).
+MAX_REUSE = 100
 
-def _check_positive(label: str, value: float) -> None:
-    if not (value > 0 and math.isfinite(value)):
-        raise UsageError(f"{label} must be > 0, got {value}")
+
+def _check(label: str, name: str, value: float) -> None:
+    """``UsageError`` naming ``label`` unless ``value`` lies in the range ``RANGES[name]``."""
+    low, high, closed = RANGES[name]
+    check_range(value, label, low, high, open_low=not closed)
 
 
 @dataclass(frozen=True)
@@ -51,14 +72,15 @@ class RepsSettings:
         model_ridge: the ridge λ > 0 of the model's regression (its prior precision).
     """
 
-    epsilon: float = field(default=0.5, metadata=option("KL bound (> 0)", check="positive"))
+    epsilon: float = field(default=0.5, metadata=option("KL bound, in (0, 100]", check="positive"))
     l2: float = field(
-        default=1e-3, metadata=option("L2 of the logistic regression", check="non-negative")
+        default=1e-3,
+        metadata=option("L2 of the logistic regression, in [0, 1e6]", check="non-negative"),
     )
     entropy_loss: float | None = field(
         default=None,
         metadata=option(
-            "remedy: the gating's mean entropy may fall by at most NATS per update",
+            "remedy: the gating's mean entropy may fall by at most NATS (in [0, 100]) per update",
             check="non-negative",
             metavar="NATS",
             kind=float,
@@ -67,7 +89,8 @@ class RepsSettings:
     reuse: int = field(
         default=0,
         metadata=option(
-            "remedy: re-use the samples of the K previous iterations (importance weights)",
+            "remedy: re-use the samples of the K (at most 100) previous iterations (importance "
+            "weights)",
             check="non-negative",
             metavar="K",
         ),
@@ -90,23 +113,22 @@ class RepsSettings:
     )
     model_ridge: float = field(
         default=0.1,
-        metadata=option("model-based REPS: ridge of the reward regression", check="positive"),
+        metadata=option(
+            "model-based REPS: ridge of the reward regression, in [1e-4, 1e4]", check="positive"
+        ),
     )
 
     def __post_init__(self) -> None:
-        if not (self.epsilon > 0 and math.isfinite(self.epsilon)):
-            raise UsageError(f"epsilon must be a positive finite number, got {self.epsilon}")
+        _check("epsilon", "epsilon", self.epsilon)
         if self.model not in REPS_MODELS:
             raise UsageError(f"unknown REPS model {self.model!r}; choose from {REPS_MODELS}")
-        _check_positive("model_ridge", self.model_ridge)
+        _check("model_ridge", "model_ridge", self.model_ridge)
         if self.model != "none" and (self.reuse or self.null_correction):
             raise UsageError("reuse and null_correction apply to REPS without a model only")
-        if not (math.isfinite(self.l2) and self.l2 >= 0):
-            raise UsageError(f"l2 must be a finite number >= 0, got {self.l2}")
-        if self.entropy_loss is not None and not self.entropy_loss >= 0:
-            raise UsageError(f"entropy_loss must be >= 0, got {self.entropy_loss}")
-        if self.reuse < 0:
-            raise UsageError(f"reuse must be >= 0, got {self.reuse}")
+        _check("l2", "l2", self.l2)
+        if self.entropy_loss is not None:
+            _check("entropy_loss", "entropy_loss", self.entropy_loss)
+        check_count(self.reuse, "reuse", low=0, high=MAX_REUSE)
 
     @property
     def label(self) -> str:
@@ -132,7 +154,7 @@ class ReinforceSettings:
 
     learning_rate: float = field(
         default=tuned_default("reinforce", "learning_rate"),
-        metadata=option("reinforce: step size", check="positive"),
+        metadata=option("reinforce: step size, in (0, 1e4]", check="positive"),
     )
     momentum: float = field(
         default=tuned_default("reinforce", "momentum"),
@@ -140,7 +162,7 @@ class ReinforceSettings:
     )
 
     def __post_init__(self) -> None:
-        _check_positive("learning rate", self.learning_rate)
+        _check("learning rate", "learning_rate", self.learning_rate)
         if not 0.0 <= self.momentum < 1.0:
             raise UsageError(f"momentum must be in [0, 1), got {self.momentum}")
 
@@ -155,11 +177,13 @@ class EnacSettings:
 
     step_size: float = field(
         default=tuned_default("enac", "step_size"),
-        metadata=option("enac: normalised natural step (1/2 dFd = step^2/2)", check="positive"),
+        metadata=option(
+            "enac: normalised natural step (1/2 dFd = step^2/2), in (0, 10]", check="positive"
+        ),
     )
 
     def __post_init__(self) -> None:
-        _check_positive("natural step size", self.step_size)
+        _check("natural step size", "step_size", self.step_size)
 
 
 @dataclass(frozen=True)
@@ -174,21 +198,23 @@ class ThompsonSettings:
 
     temperature: float = field(
         default=tuned_default("thompson", "temperature"),
-        metadata=option("thompson: temperature of the played gating", check="positive"),
+        metadata=option(
+            "thompson: temperature of the played gating, in [1e-4, 1e4]", check="positive"
+        ),
     )
     prior_precision: float = field(
         default=tuned_default("thompson", "prior_precision"),
-        metadata=option("thompson: prior precision", check="positive"),
+        metadata=option("thompson: prior precision, in [1e-4, 1e4]", check="positive"),
     )
     noise_variance: float = field(
         default=tuned_default("thompson", "noise_variance"),
-        metadata=option("thompson: reward noise variance", check="positive"),
+        metadata=option("thompson: reward noise variance, in [1e-4, 1e4]", check="positive"),
     )
 
     def __post_init__(self) -> None:
-        _check_positive("Thompson temperature", self.temperature)
-        _check_positive("Thompson prior precision", self.prior_precision)
-        _check_positive("Thompson noise variance", self.noise_variance)
+        _check("Thompson temperature", "temperature", self.temperature)
+        _check("Thompson prior precision", "prior_precision", self.prior_precision)
+        _check("Thompson noise variance", "noise_variance", self.noise_variance)
 
 
 @dataclass(frozen=True)
@@ -203,22 +229,26 @@ class LinUcbSettings:
 
     alpha: float = field(
         default=tuned_default("linucb", "alpha"),
-        metadata=option("linucb: width of the confidence bonus", check="non-negative"),
+        metadata=option("linucb: width of the confidence bonus, in [0, 1e4]", check="non-negative"),
     )
     temperature: float = field(
         default=tuned_default("linucb", "temperature"),
-        metadata=option("linucb: temperature of the softmax of the UCB scores", check="positive"),
+        metadata=option(
+            "linucb: temperature of the softmax of the UCB scores, in [1e-4, 1e4]",
+            check="positive",
+        ),
     )
     ridge: float = field(
         default=tuned_default("linucb", "ridge"),
-        metadata=option("linucb: ridge of the per-primitive regression", check="positive"),
+        metadata=option(
+            "linucb: ridge of the per-primitive regression, in [1e-4, 1e4]", check="positive"
+        ),
     )
 
     def __post_init__(self) -> None:
-        if not (self.alpha >= 0 and math.isfinite(self.alpha)):
-            raise UsageError(f"LinUCB alpha must be >= 0, got {self.alpha}")
-        _check_positive("LinUCB temperature", self.temperature)
-        _check_positive("LinUCB ridge", self.ridge)
+        _check("LinUCB alpha", "alpha", self.alpha)
+        _check("LinUCB temperature", "temperature", self.temperature)
+        _check("LinUCB ridge", "ridge", self.ridge)
 
 
 #: The settings class of each method (``tabletennis.base.defaults.METHODS``), by method name.

@@ -56,6 +56,8 @@ from tabletennis.base.defaults import (
 from tabletennis.base.defaults import TUNED_PATH as TUNED_PATH
 from tabletennis.base.defaults import tuned_default as tuned_default
 from tabletennis.base.errors import UsageError
+from tabletennis.base.limits import check_finite_weights
+from tabletennis.base.schema import require_array
 from tabletennis.policy.gating import GatingPolicy, model_reps_update, reps_gating_update
 from tabletennis.policy.learner_settings import (
     EnacSettings,
@@ -134,6 +136,19 @@ class Learner(Protocol):
     def behaviour(self, policy: GatingPolicy, state: State) -> GatingPolicy | BonusGating:
         """The gating that plays the next batch (``policy`` itself but for LinUCB)."""
         ...
+
+
+def _checked(name: str, step: LearnerStep) -> LearnerStep:
+    """``step`` after checking that its weights and state are finite and readable.
+
+    Raises:
+        UsageError: the update diverged (meta-parameters out of their useful range).
+    """
+    check_finite_weights(step.weights, f"{name} update")
+    for key, value in step.state.items():
+        if not np.all(np.isfinite(value)):
+            raise UsageError(f"{name} update diverged: its state {key!r} is not finite")
+    return step
 
 
 def bonus_logits(
@@ -254,7 +269,7 @@ class RepsLearner:
             "skipped": u.skipped,
             "reason": u.reason,
         }
-        return LearnerStep(u.weights, state, diagnostics)
+        return _checked(self.name, LearnerStep(u.weights, state, diagnostics))
 
     def final_weights(self, weights: np.ndarray, state: State) -> np.ndarray:  # noqa: D102
         return weights
@@ -299,7 +314,7 @@ class ReinforceLearner:
             "skipped": False,
             "reason": "",
         }
-        return LearnerStep(new, {"velocity": velocity}, diagnostics)
+        return _checked(self.name, LearnerStep(new, {"velocity": velocity}, diagnostics))
 
     def final_weights(self, weights: np.ndarray, state: State) -> np.ndarray:  # noqa: D102
         return weights
@@ -355,7 +370,7 @@ class EnacLearner:
             "skipped": False,
             "reason": "",
         }
-        return LearnerStep(new, {}, diagnostics)
+        return _checked(self.name, LearnerStep(new, {}, diagnostics))
 
     def final_weights(self, weights: np.ndarray, state: State) -> np.ndarray:  # noqa: D102
         return weights
@@ -400,7 +415,7 @@ class ThompsonLearner:
             "skipped": False,
             "reason": "",
         }
-        return LearnerStep(new, _posterior_state(posterior), diagnostics)
+        return _checked(self.name, LearnerStep(new, _posterior_state(posterior), diagnostics))
 
     def final_weights(self, weights: np.ndarray, state: State) -> np.ndarray:  # noqa: D102
         return _posterior(state).mean / self.settings.temperature
@@ -443,7 +458,7 @@ class LinUcbLearner:
             "skipped": False,
             "reason": "",
         }
-        return LearnerStep(new, _posterior_state(posterior), diagnostics)
+        return _checked(self.name, LearnerStep(new, _posterior_state(posterior), diagnostics))
 
     def final_weights(self, weights: np.ndarray, state: State) -> np.ndarray:  # noqa: D102
         return weights  # μ / τ after the first update: the gating without the bonus
@@ -464,14 +479,36 @@ def state_to_json(state: State) -> dict[str, list]:
     return {k: np.asarray(v).tolist() for k, v in state.items()}
 
 
-def state_from_json(data: dict[str, list], template: State) -> State:
-    """The state of a checkpoint, checked against the keys and shapes of ``template``."""
-    if set(data) != set(template):
-        raise UsageError(f"learner state has fields {sorted(data)}, expected {sorted(template)}")
-    out = {k: np.asarray(v, dtype=float) for k, v in data.items()}
-    for k, v in out.items():
-        if v.shape != template[k].shape:
+def state_from_json(data: Any, template: State, source: str = "checkpoint") -> State:
+    """The state of a checkpoint, checked against the keys and shapes of ``template``.
+
+    Every field must be a rectangular array of finite numbers of the template's shape; a
+    posterior's ``precision`` must be symmetric positive definite (as every update keeps it).
+
+    Raises:
+        UsageError: naming ``source`` and the field at fault.
+    """
+    if not isinstance(data, dict) or set(data) != set(template):
+        fields_ = sorted(data) if isinstance(data, dict) else type(data).__name__
+        raise UsageError(
+            f"{source} is malformed: learner state has fields {fields_}, expected "
+            f"{sorted(template)}"
+        )
+    out = {
+        k: require_array(v, f"learner_state.{k}", source, template[k].shape)
+        for k, v in data.items()
+    }
+    if "precision" in out:
+        precision = out["precision"]
+        symmetric = np.allclose(precision, np.swapaxes(precision, -1, -2), rtol=1e-9, atol=0.0)
+        try:
+            np.linalg.cholesky(precision)
+            definite = True
+        except np.linalg.LinAlgError:
+            definite = False
+        if not (symmetric and definite):
             raise UsageError(
-                f"learner state {k!r} has shape {v.shape}, expected {template[k].shape}"
+                f"{source} is malformed: learner state 'precision' must hold symmetric positive "
+                "definite matrices"
             )
     return out
