@@ -54,7 +54,7 @@ def test_training_on_the_simulator_is_identical_for_threads_and_chunks(library):
         episodes_per_iteration=8,
         batch_size=4,
         seed=3,
-        reps=RepsSettings(reuse=1),
+        reps=RepsSettings(model="none", reuse=1),
     )
     runs = []
     for threads, chunk in LAYOUTS:
@@ -100,7 +100,7 @@ sys.path.insert(0, sys.argv[1])
 from test_evaluation import FakeBackend, FakeLibrary, FakeSource
 from tabletennis.learning.training import TrainingConfig, strip_timings, train
 config = TrainingConfig.from_flat(dict(init="uniform", iterations=3, episodes_per_iteration=400,
-                                        seed=9, batch_size=200, reuse=1))
+                                        seed=9, batch_size=200, reuse=1, reps_model="none"))
 result = train(config, library=FakeLibrary(), backend=FakeBackend(), source=FakeSource())
 print(json.dumps({"metrics": strip_timings(result.metrics),
                   "weights": result.policy.weights.tolist()}))

@@ -199,7 +199,7 @@ def test_null_correction_cancels_the_sampling_noise_of_the_fit():
     phi = pol.phi(stim)
     plain = reps_gating_update(pol.weights, phi, a, r, RepsSettings(epsilon=0.5))
     null = reps_gating_update(
-        pol.weights, phi, a, r, RepsSettings(epsilon=0.5, null_correction=True)
+        pol.weights, phi, a, r, RepsSettings(epsilon=0.5, null_correction=True, model="none")
     )
     # REPS still weights the samples by their (noise) rewards; the plain fit chases the drawn
     # primitives far beyond the bound, the corrected one moves 5x less

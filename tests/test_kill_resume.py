@@ -51,7 +51,8 @@ tabletennis.learning.training.BallSource = lambda *args, **kwargs: FakeSource()
 #: A tiny run: 8 iterations of 300 bandit episodes, re-using the previous iteration's samples
 #: (so the checkpoint must carry the sample buffer too).
 _ARGS = ["--init", "uniform", "--iterations", "8", "--episodes-per-iteration", "300",
-         "--batch-size", "100", "--reuse", "1", "--epsilon", "0.4", "--seed", "11"]  # fmt: skip
+         "--batch-size", "100", "--reuse", "1", "--reps-model", "none", "--epsilon", "0.4",
+         "--seed", "11"]  # fmt: skip
 
 
 def train_argv(out: str | Path, resume: bool = False) -> list[str]:

@@ -193,7 +193,7 @@ def test_identity_holds_the_meta_parameters_of_the_learner_in_use_only():
 
 def test_remedies_are_reps_only_and_meta_parameters_are_checked():
     with pytest.raises(ValueError, match="REPS remedies"):
-        TrainingConfig(method="enac", reps=RepsSettings(reuse=1))
+        TrainingConfig(method="enac", reps=RepsSettings(model="none", reuse=1))
     with pytest.raises(ValueError, match="unknown method"):
         TrainingConfig(method="sarsa")
     with pytest.raises(ValueError, match="momentum"):

@@ -115,3 +115,21 @@ def test_model_reps_resumes_to_the_same_result(tmp_path):
     resumed = run(tmp_path, "part", iterations=4, resume=True, **MODEL)
     assert np.array_equal(whole.policy.weights, resumed.policy.weights)
     assert strip_timings(whole.metrics) == strip_timings(resumed.metrics)
+
+
+def test_a_checkpoint_without_a_reward_model_resumes_as_sample_based_reps(tmp_path):
+    import json
+
+    from tabletennis.learning.checkpoints import resume_config
+
+    run(tmp_path, "old", iterations=2, method="reps", reps_model="none")
+    path = tmp_path / "old" / "checkpoint.json"
+    doc = json.loads(path.read_text())
+    doc["config"] = {
+        k: v for k, v in doc["config"].items() if k not in ("reps_model", "model_ridge")
+    }
+    path.write_text(json.dumps(doc))
+    config = resume_config(tmp_path / "old", {"iterations": 3})
+    assert config.reps.model == "none"
+    resumed = run(tmp_path, "old", iterations=3, resume=True, reps_model="none")
+    assert len(resumed.metrics) == 3

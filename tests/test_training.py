@@ -12,7 +12,15 @@ from tabletennis.policy.gating import GatingPolicy
 
 
 def run(tmp_path=None, name="run", **kw):
-    cfg = dict(init="uniform", iterations=4, episodes_per_iteration=200, epsilon=0.5, seed=7)
+    # the sample-based REPS of the paper unless a test asks for the reward model
+    cfg = dict(
+        init="uniform",
+        iterations=4,
+        episodes_per_iteration=200,
+        epsilon=0.5,
+        seed=7,
+        reps_model="none",
+    )
     cfg.update(kw)
     if tmp_path is not None:
         cfg["out"] = str(tmp_path / name)

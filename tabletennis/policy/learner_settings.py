@@ -64,15 +64,15 @@ class RepsSettings:
             fit(q)): the fit of a policy to its own few samples moves it by itself (it
             concentrates on the actions that happened to be drawn); the difference cancels that
             sampling noise, so an update without reward information is exactly zero.
-        model: the reward model of model-based REPS. ``"none"``: the paper's sample-based
-            REPS on the last batch's episodes. ``"linear"``: a per-primitive ridge regression
+        model: the reward model of REPS. ``"none"``: the paper's sample-based REPS on the
+            last batch's episodes. ``"linear"`` (default): a per-primitive ridge regression
             of the reward on φ(s) over every episode so far gives the expected reward of every
             primitive in every context of the batch (artificial samples), and REPS tilts the
             gating by it, π_new ∝ π_old exp(R̂/η) (``tabletennis.policy.gating.model_reps_update``).
         model_ridge: the ridge λ > 0 of the model's regression (its prior precision).
     """
 
-    epsilon: float = field(default=0.5, metadata=option("KL bound, in (0, 100]", check="positive"))
+    epsilon: float = field(default=0.3, metadata=option("KL bound, in (0, 100]", check="positive"))
     l2: float = field(
         default=1e-3,
         metadata=option("L2 of the logistic regression, in [0, 1e6]", check="non-negative"),
@@ -103,7 +103,7 @@ class RepsSettings:
     )
 
     model: str = field(
-        default="none",
+        default="linear",
         metadata=option(
             "reward model: none (REPS on the last batch, the paper's) or linear (model-based "
             "REPS on a per-primitive regression over every episode so far)",
@@ -123,12 +123,12 @@ class RepsSettings:
         if self.model not in REPS_MODELS:
             raise UsageError(f"unknown REPS model {self.model!r}; choose from {REPS_MODELS}")
         _check("model_ridge", "model_ridge", self.model_ridge)
+        check_count(self.reuse, "reuse", low=0, high=MAX_REUSE)
         if self.model != "none" and (self.reuse or self.null_correction):
             raise UsageError("reuse and null_correction apply to REPS without a model only")
         _check("l2", "l2", self.l2)
         if self.entropy_loss is not None:
             _check("entropy_loss", "entropy_loss", self.entropy_loss)
-        check_count(self.reuse, "reuse", low=0, high=MAX_REUSE)
 
     @property
     def label(self) -> str:
