@@ -51,6 +51,8 @@ FLAT_ORDER = (
     "iterations",
     "episodes_per_iteration",
     "epsilon",
+    "reps_model",
+    "model_ridge",
     "out",
     "seed",
     "temperature",
@@ -77,8 +79,6 @@ FLAT_ORDER = (
     "linucb_alpha",
     "linucb_temperature",
     "linucb_ridge",
-    "reps_model",
-    "model_ridge",
 )
 
 
