@@ -374,6 +374,21 @@ def _bound_eta(
     return high
 
 
+def _check_dual_inputs(
+    base: Any, differences: Any, epsilon: Any, q: Any, ridge: Any
+) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """The inputs of :func:`solve_dual` checked: (base, q, ε, λ); ValueError naming the fault."""
+    epsilon = check_epsilon(epsilon)
+    base = check_finite_array("base", base, 1)
+    q = check_distribution("q", q, atol=1e-6)
+    ridge = check_positive("ridge", ridge, allow_zero=True)
+    if q.shape != base.shape or differences.shape[0] != base.shape[0]:
+        raise ValueError(
+            f"base {base.shape}, q {q.shape} and differences {differences.shape} disagree"
+        )
+    return base, q, epsilon, ridge
+
+
 def solve_dual(
     base: np.ndarray,
     differences: Any,
@@ -410,14 +425,7 @@ def solve_dual(
         ValueError: ε not finite and > 0, q not a distribution, non-finite rewards, λ < 0,
             shapes that disagree, or a non-positive iteration limit.
     """
-    epsilon = check_epsilon(epsilon)
-    base = check_finite_array("base", base, 1)
-    q = check_distribution("q", q, atol=1e-6)
-    ridge = check_positive("ridge", ridge, allow_zero=True)
-    if q.shape != base.shape or differences.shape[0] != base.shape[0]:
-        raise ValueError(
-            f"base {base.shape}, q {q.shape} and differences {differences.shape} disagree"
-        )
+    base, q, epsilon, ridge = _check_dual_inputs(base, differences, epsilon, q, ridge)
     if not (isinstance(max_iterations, int) and max_iterations > 0):
         raise ValueError(f"max_iterations must be a positive integer, got {max_iterations!r}")
     d = differences.shape[1]

@@ -13,8 +13,6 @@ machine wall time mostly measures the neighbours.
 
 from __future__ import annotations
 
-import argparse
-import json
 import statistics
 import sys
 import time
@@ -22,6 +20,14 @@ import time
 import numpy as np
 
 from reps.softmax import sample_categorical, softmax_probabilities
+from tabletennis.base.limits import strict_json  # noqa: E402
+from tabletennis.cli.scripting import (  # noqa: E402
+    ScriptParser,
+    non_negative_int,
+    positive_int,
+    run_script,
+    workers,
+)
 from tabletennis.envs.gym import PrimitiveSelectionVectorEnv
 from tabletennis.physics.outcomes import Outcome
 from tabletennis.policy.gating import initial_policy
@@ -33,12 +39,12 @@ from tabletennis.stimulus.source import BallSource
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--episodes", type=int, default=1000)
-    parser.add_argument("--num-envs", type=int, default=250)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--threads", type=int, default=None)
+    parser = ScriptParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=positive_int, default=1000)
+    parser.add_argument("--num-envs", type=positive_int, default=250)
+    parser.add_argument("--repeats", type=positive_int, default=3)
+    parser.add_argument("--seed", type=non_negative_int, default=0)
+    parser.add_argument("--threads", type=workers, default=None)
     args = parser.parse_args()
     if args.episodes % args.num_envs:
         parser.error("--episodes must be a multiple of --num-envs")
@@ -105,7 +111,7 @@ def main() -> None:
     median = {k: statistics.median(v) for k, v in rates.items()}
     cpu_median = {k: statistics.median(v) for k, v in cpu_rates.items()}
     print(
-        json.dumps(
+        strict_json(
             {
                 "episodes": args.episodes,
                 "num_envs": args.num_envs,
@@ -123,4 +129,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_script(main))

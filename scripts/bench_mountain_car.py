@@ -8,13 +8,18 @@ Times ``reps.benchmarks.mountain_car.step`` (the pure dynamics) and ``VectorMoun
 
 from __future__ import annotations
 
-import argparse
-import json
+import sys
 import time
 
 import numpy as np
 
 from reps.benchmarks.mountain_car import VectorMountainCar, default_tile_coder, sample_starts, step
+from tabletennis.base.limits import strict_json  # noqa: E402
+from tabletennis.cli.scripting import (  # noqa: E402
+    ScriptParser,
+    non_negative_int,
+    run_script,
+)
 
 
 def rate(fn, steps_per_call: int, min_seconds: float = 0.5) -> float:
@@ -27,9 +32,9 @@ def rate(fn, steps_per_call: int, min_seconds: float = 0.5) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ScriptParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=non_negative_int, default=0)
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     coder = default_tile_coder()
@@ -43,11 +48,11 @@ def main() -> None:
         states = np.column_stack([x, v])
         out["tile_coder"][str(n)] = rate(lambda s=states: coder.indices(s), n)
     if args.json:
-        print(json.dumps(out))
+        print(strict_json(out))
     else:
         for name, rates in out.items():
             print(name, "  ".join(f"{k} cars: {r:,.0f}/s" for k, r in rates.items()))
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_script(main))

@@ -14,8 +14,7 @@ size per episode. Timings are the best of ``--repeats``.
 
 from __future__ import annotations
 
-import argparse
-import json
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -23,6 +22,15 @@ from pathlib import Path
 import numpy as np
 
 from tabletennis.base.defaults import DEFAULT_STATE_STRIDE
+from tabletennis.base.limits import strict_json  # noqa: E402
+from tabletennis.cli.scripting import (  # noqa: E402
+    ScriptParser,
+    non_negative_int,
+    output_file,
+    positive_int,
+    run_script,
+    workers,
+)
 from tabletennis.io.recording.reader import summarize_recording
 from tabletennis.io.recording.scene import body_trajectories
 from tabletennis.io.recording.writer import PrimitiveChoices, write_recording
@@ -48,15 +56,15 @@ def best_of(repeats: int, fn) -> tuple[float, object]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--episodes", type=int, default=20)
-    parser.add_argument("--stride", type=int, default=DEFAULT_STATE_STRIDE)
+    parser = ScriptParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=positive_int, default=20)
+    parser.add_argument("--stride", type=positive_int, default=DEFAULT_STATE_STRIDE)
     parser.add_argument("--library", type=Path, help="primitive library (default: packaged)")
     parser.add_argument("--launcher", default="default")
-    parser.add_argument("--threads", type=int, default=None, help="simulation threads")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--repeats", type=int, default=3, help="best of N timings")
-    parser.add_argument("--out", type=Path, help="keep the recording here")
+    parser.add_argument("--threads", type=workers, default=None, help="simulation threads")
+    parser.add_argument("--seed", type=non_negative_int, default=0)
+    parser.add_argument("--repeats", type=positive_int, default=3, help="best of N timings")
+    parser.add_argument("--out", type=output_file, help="keep the recording here")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
 
@@ -145,11 +153,11 @@ def main() -> None:
         "success_rate": summary.success_rate,
     }
     if args.json:
-        print(json.dumps(out))
+        print(strict_json(out))
     else:
         for key, value in out.items():
             print(f"{key:38s} {value:.4g}" if isinstance(value, float) else f"{key:38s} {value}")
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_script(main))

@@ -21,12 +21,11 @@ thread (set before numpy loads); ``--profile`` adds the top functions of the lar
 
 from __future__ import annotations
 
-import argparse
 import cProfile
 import io
-import json
 import os
 import pstats
+import sys
 import time
 from collections.abc import Callable
 
@@ -45,6 +44,13 @@ from reps.softmax import (  # noqa: E402
     fit_weighted_logistic,
     log_softmax,
     sample_categorical,
+)
+from tabletennis.base.limits import strict_json  # noqa: E402
+from tabletennis.cli.scripting import (  # noqa: E402
+    ScriptParser,
+    non_negative_int,
+    positive_int,
+    run_script,
 )
 from tabletennis.physics.constants import HITTING_PLANE_X, HITTING_REGION_Y, HITTING_REGION_Z  # noqa: E402
 from tabletennis.policy.features import AFFINE_COLUMNS, StimulusFeatures  # noqa: E402
@@ -155,13 +161,15 @@ def profile(fn: Callable[[], object], top: int = 8) -> list[str]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--episodes", type=int, nargs="+", default=[100, 1000, 10000, 100000])
+    parser = ScriptParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--episodes", type=positive_int, nargs="+", default=[100, 1000, 10000, 100000]
+    )
     parser.add_argument("--grids", nargs="+", default=["3x3", "5x4", "8x8"])
-    parser.add_argument("--states", type=int, nargs="+", default=[10, 100, 300, 1000])
-    parser.add_argument("--actions", type=int, default=4)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--states", type=positive_int, nargs="+", default=[10, 100, 300, 1000])
+    parser.add_argument("--actions", type=positive_int, default=4)
+    parser.add_argument("--repeats", type=positive_int, default=3)
+    parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--profile", action="store_true")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
@@ -191,7 +199,7 @@ def main() -> None:
         eye = np.eye(mdp.n_states)
         results["profile_model_based"] = profile(lambda: model_based_update(mdp, q, eye, EPSILON))
     if args.json:
-        print(json.dumps(results))
+        print(strict_json(results))
         return
     print(f"contextual REPS gating update (epsilon {EPSILON}), CPU seconds, best of {args.repeats}")
     print("       N    D  dual(base)  dual(all D)     fit    step  update")
@@ -211,4 +219,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_script(main))

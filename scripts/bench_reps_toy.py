@@ -7,8 +7,6 @@ The update uses a random MDP with one-hot features; the reproduction runs end to
 
 from __future__ import annotations
 
-import argparse
-import json
 import subprocess
 import sys
 import tempfile
@@ -24,6 +22,13 @@ import numpy as np  # noqa: E402
 from reps.benchmarks.toy import random_mdp, random_policies  # noqa: E402
 from reps.mdp import state_action_distribution  # noqa: E402
 from reps.model_based import model_based_update  # noqa: E402
+from tabletennis.base.limits import strict_json  # noqa: E402
+from tabletennis.cli.scripting import (  # noqa: E402
+    ScriptParser,
+    positive_float,
+    positive_int,
+    run_script,
+)
 
 
 def bench_update(n_states: int, n_actions: int, epsilon: float, repeats: int) -> dict:
@@ -50,11 +55,11 @@ def bench_update(n_states: int, n_actions: int, epsilon: float, repeats: int) ->
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--epsilon", type=float, default=0.5)
+    parser = ScriptParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=positive_int, default=5)
+    parser.add_argument("--epsilon", type=positive_float, default=0.5)
     parser.add_argument("--reproduce", action="store_true", help="also time reproduce_toy.py")
-    parser.add_argument("--runs", type=int, default=150)
+    parser.add_argument("--runs", type=positive_int, default=150)
     args = parser.parse_args(argv)
     report = {"model_based_update": bench_update(1000, 10, args.epsilon, args.repeats)}
     if args.reproduce:
@@ -65,9 +70,9 @@ def main(argv: list[str] | None = None) -> int:
                 [sys.executable, str(script), "--runs", str(args.runs), "--out", tmp], check=True
             )
             report["reproduce_toy"] = {"runs": args.runs, "seconds": time.perf_counter() - start}
-    print(json.dumps(report, indent=1))
+    print(strict_json(report, indent=1))
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_script(main))

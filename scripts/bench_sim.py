@@ -35,17 +35,23 @@ Wall-clock ratios on a machine that others load are noisy: the CPU-time ratios a
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import resource
 import statistics
+import sys
 import time
 
 import mujoco
 import numpy as np
 from mujoco import rollout
 
+from tabletennis.base.limits import strict_json  # noqa: E402
+from tabletennis.cli.scripting import (  # noqa: E402
+    ScriptParser,
+    non_negative_int,
+    positive_int,
+    run_script,
+)
 from tabletennis.physics import scene
 from tabletennis.physics.balls import initial_ball_states
 from tabletennis.physics.constants import EPISODE_STEPS
@@ -215,12 +221,12 @@ def paired(rates: list[float], references: list[float]) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--episodes", type=int, default=250)
-    parser.add_argument("--batch-size", type=int, default=250)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--chunk-size", type=int, default=256)
-    parser.add_argument("--seed", type=int, default=0)
+    parser = ScriptParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=positive_int, default=250)
+    parser.add_argument("--batch-size", type=positive_int, default=250)
+    parser.add_argument("--repeats", type=positive_int, default=3)
+    parser.add_argument("--chunk-size", type=positive_int, default=256)
+    parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
 
@@ -389,7 +395,7 @@ def main() -> None:
     results["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     results["load_average_1min"] = os.getloadavg()[0]
     if args.json:
-        print(json.dumps(results))
+        print(strict_json(results))
         return
     print(
         f"{args.episodes} episodes of {EPISODE_STEPS} steps (batches of {args.batch_size}), "
@@ -432,4 +438,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_script(main))

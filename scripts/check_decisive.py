@@ -20,11 +20,11 @@ whose labels agree, the physics steps per episode of each mode and their simulat
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import numpy as np
 
+from tabletennis.base.limits import strict_json
 from tabletennis.physics.outcomes import Outcome
 from tabletennis.physics.simulator import BatchSimulator
 from tabletennis.policy.gating import initial_policy
@@ -152,7 +152,7 @@ def main() -> None:
         runs = load(args.report)
     else:
         runs = play(args)
-    print(json.dumps(compare(runs, args.launcher)))
+    print(strict_json(compare(runs, args.launcher)))
 
 
 if __name__ == "__main__":

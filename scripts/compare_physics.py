@@ -15,7 +15,6 @@ tests/test_outcomes.py).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -25,6 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))  # paddle_helpers: the free paddle's stroke controls
 
+from tabletennis.base.limits import strict_json  # noqa: E402
 from tabletennis.physics import reference, scene  # noqa: E402
 from tabletennis.physics.balls import BallStates  # noqa: E402
 from tabletennis.physics.constants import BALL_RADIUS, EPISODE_STEPS, TABLE_HEIGHT  # noqa: E402
@@ -148,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
         "landing_error": landing_errors(),
     }
     if args.json:
-        print(json.dumps(result))
+        print(strict_json(result))
         return 0
     print(f"{len(balls)} real rally states (seed {args.seed}) against the identified model")
     print("profile  balls  bounce point med / p90 (cm)  time med / p90 (ms)  0.25 s after (cm)")

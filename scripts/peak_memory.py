@@ -14,11 +14,12 @@ summed resident memory, the peak of the command's own process, the wall time and
 from __future__ import annotations
 
 import argparse
-import json
 import subprocess
 import sys
 import time
 from pathlib import Path
+
+from tabletennis.base.limits import strict_json
 
 
 def children(pid: int) -> list[int]:
@@ -80,7 +81,7 @@ def main() -> int:
         "returncode": proc.returncode,
         "command": command,
     }
-    print(json.dumps(report), file=sys.stderr)
+    print(strict_json(report), file=sys.stderr)
     return proc.returncode
 
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import collections
-import json
 import sys
 from pathlib import Path
 
@@ -26,6 +25,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import tabletennis.runs.episodes as episodes  # noqa: E402
+from tabletennis.base.limits import strict_json  # noqa: E402
 from tabletennis.physics.outcomes import Outcome  # noqa: E402
 from tabletennis.physics.paddle_contact import aiming_model  # noqa: E402
 from tabletennis.physics.profiles import LEGACY_AIMING  # noqa: E402
@@ -128,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
         result = reach(library, incoming, args.nearest)
     else:
         result = limits(library, incoming)
-    print(json.dumps({"check": args.check, "launcher": args.launcher, "balls": args.balls,
+    print(strict_json({"check": args.check, "launcher": args.launcher, "balls": args.balls,
                       "seed": args.seed, **result}))  # fmt: skip
     return 0
 

@@ -13,8 +13,6 @@ DESIGN.md §6) and DIR/mountain_car.png (steps to goal against episodes and agai
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import sys
 import time
@@ -32,7 +30,19 @@ import numpy as np  # noqa: E402
 from reps.benchmarks.mountain_car import curve_by_episode, curve_by_steps  # noqa: E402
 from reps.benchmarks.mountain_car_reps import RepsMountainCarConfig, reps_mountain_car  # noqa: E402
 from reps.benchmarks.sarsa import SarsaConfig, sarsa_lambda  # noqa: E402
+from tabletennis.base.limits import strict_json  # noqa: E402
 from tabletennis.cli.common import progress_bar  # noqa: E402
+from tabletennis.cli.scripting import (  # noqa: E402
+    ScriptParser,
+    non_negative_float,
+    non_negative_int,
+    output_file,
+    output_folder,
+    positive_float,
+    positive_int,
+    run_script,
+    workers,
+)
 
 # SARSA's meta-parameters: the best of scripts/tune_sarsa.py (recorded in scripts/tune_sarsa.json).
 SARSA_ALPHA = 1.6
@@ -149,30 +159,39 @@ def plot(results: dict, bin_edges: np.ndarray, path: Path) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=10)
-    parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--updates", type=int, default=16, help="blocks of experience")
-    parser.add_argument("--steps-per-update", type=int, default=5000)
-    parser.add_argument("--epsilon", type=float, default=2.0, help="REPS KL bound")
-    parser.add_argument("--cars", type=int, default=10, help="REPS cars sampling in parallel")
+    parser = ScriptParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=positive_int, default=10)
+    parser.add_argument("--out", type=output_folder, required=True)
+    parser.add_argument("--seed", type=non_negative_int, default=0)
+    parser.add_argument("--updates", type=positive_int, default=16, help="blocks of experience")
+    parser.add_argument("--steps-per-update", type=positive_int, default=5000)
+    parser.add_argument("--epsilon", type=positive_float, default=2.0, help="REPS KL bound")
     parser.add_argument(
-        "--reuse", type=int, default=1, help="REPS blocks of samples re-used (footnote 2)"
+        "--cars", type=positive_int, default=10, help="REPS cars sampling in parallel"
+    )
+    parser.add_argument(
+        "--reuse",
+        type=non_negative_int,
+        default=1,
+        help="REPS blocks of samples re-used (footnote 2)",
     )
     parser.add_argument(
         "--actor", default="wml", choices=["wml", "regression"], help="REPS actor fit"
     )
     parser.add_argument("--actor-prior", default="mixture", choices=["mixture", "current"])
-    parser.add_argument("--actor-ridge", type=float, default=1.0)
-    parser.add_argument("--dual-iterations", type=int, default=300, help="REPS critic's cap")
-    parser.add_argument("--max-steps", type=int, default=1000, help="step limit per episode")
+    parser.add_argument("--actor-ridge", type=non_negative_float, default=1.0)
+    parser.add_argument(
+        "--dual-iterations", type=positive_int, default=300, help="REPS critic's cap"
+    )
+    parser.add_argument(
+        "--max-steps", type=positive_int, default=1000, help="step limit per episode"
+    )
     parser.add_argument("--start", default="uniform", choices=["uniform", "valley"])
-    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--workers", type=workers, default=os.cpu_count() or 1)
     parser.add_argument(
         "--methods", nargs="+", default=["reps", "sarsa"], choices=["reps", "sarsa"]
     )
-    parser.add_argument("--figure", type=Path, default=None, help="also copy the PNG here")
+    parser.add_argument("--figure", type=output_file, default=None, help="also copy the PNG here")
     args = parser.parse_args()
     if args.runs <= 0 or args.updates <= 0:
         parser.error("--runs and --updates must be positive")
@@ -222,8 +241,8 @@ def main() -> None:
     }
     # DESIGN.md §6: {method: {"curve": [...]}} at the top level, plus the run's metadata.
     out = {**results["methods"], "meta": {k: v for k, v in results.items() if k != "methods"}}
-    (args.out / "results.json").write_text(json.dumps(out, indent=1) + "\n")
-    (args.out / "runs.json").write_text(json.dumps(raw) + "\n")
+    (args.out / "results.json").write_text(strict_json(out, indent=1) + "\n")
+    (args.out / "runs.json").write_text(strict_json(raw) + "\n")
     png = args.out / "mountain_car.png"
     plot(results, bin_edges, png)
     if args.figure is not None:
@@ -233,4 +252,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_script(main))

@@ -62,6 +62,17 @@ from tqdm import tqdm  # noqa: E402
 
 from reps.softmax import mean_entropy  # noqa: E402
 from tabletennis.base.files import atomic_write_text  # noqa: E402
+from tabletennis.base.limits import strict_json  # noqa: E402
+from tabletennis.cli.scripting import (  # noqa: E402
+    ScriptParser,
+    non_negative_float,
+    non_negative_int,
+    output_folder,
+    positive_float,
+    positive_int,
+    run_script,
+    workers,
+)
 from tabletennis.io.plots import curve_panels, heat_maps  # noqa: E402
 from tabletennis.learning.training import TrainingConfig, train  # noqa: E402
 from tabletennis.physics.outcomes import Outcome  # noqa: E402
@@ -83,6 +94,7 @@ from tabletennis.runs.backends import LocalBackend  # noqa: E402
 from tabletennis.runs.evaluation import evaluate, wilson_interval  # noqa: E402
 from tabletennis.runs.options import EpisodeOptions  # noqa: E402
 from tabletennis.runs.oracle import oracle  # noqa: E402
+from tabletennis.stimulus.launcher import PRESETS  # noqa: E402
 from tabletennis.stimulus.source import BallSource  # noqa: E402
 
 EVAL_SEED = 10_000  # evaluation seeds differ from every training seed
@@ -247,7 +259,7 @@ def run_all(jobs: list[dict], out: Path, args: argparse.Namespace, after: Callab
     )
 
     def finished(result: dict) -> None:
-        atomic_write_text(out / "jobs" / f"{result['key']}.json", json.dumps(result) + "\n")
+        atomic_write_text(out / "jobs" / f"{result['key']}.json", strict_json(result) + "\n")
         done[result["key"]] = result
         bar.update(result["cost"])
         rate = result.get("final", result.get("initial", result)).get("success_rate")
@@ -548,17 +560,26 @@ def write_figures(doc: dict, args: argparse.Namespace, out: Path) -> list[str]:
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = ScriptParser(description=__doc__.splitlines()[0])
     add = parser.add_argument
-    add("--out", type=Path, required=True)
+    add("--out", type=output_folder, required=True)
     add("--study", choices=["curves", "map", "both"], default="both")
-    add("--launchers", nargs="+", default=["default", "rally"])
+    add("--launchers", nargs="+", choices=tuple(PRESETS), default=["default", "rally"])
     add("--library", type=Path, help="library file (default: the packaged one)")
-    add("--oracle-balls", type=int, default=200, help="the oracle's fixed balls per launcher")
-    add("--epsilon", type=float, default=0.5, help="REPS's ε in the curves study")
-    add("--reuse", type=int, default=2, help="the remedy's re-used iterations")
-    add("--model-epsilon", type=float, default=0.1, help="the KL bound of model-based REPS")
-    add("--entropy-loss", type=float, default=0.1, help="the 'entropy' variant's bound")
+    add(
+        "--oracle-balls",
+        type=positive_int,
+        default=200,
+        help="the oracle's fixed balls per launcher",
+    )
+    add("--epsilon", type=positive_float, default=0.5, help="REPS's ε in the curves study")
+    add("--reuse", type=non_negative_int, default=2, help="the remedy's re-used iterations")
+    add(
+        "--model-epsilon", type=positive_float, default=0.1, help="the KL bound of model-based REPS"
+    )
+    add(
+        "--entropy-loss", type=non_negative_float, default=0.1, help="the 'entropy' variant's bound"
+    )
     curves = parser.add_argument_group("curves study")
     curves.add_argument(
         "--methods",
@@ -569,25 +590,29 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     curves.add_argument(
         "--curve-inits", nargs="+", default=["uniform"], help="initial gatings (as --map-inits)"
     )
-    curves.add_argument("--seeds", type=int, default=5)
-    curves.add_argument("--iterations", type=int, default=20)
-    curves.add_argument("--episodes-per-iteration", type=int, default=200)
-    curves.add_argument("--eval-episodes", type=int, default=1000)
+    curves.add_argument("--seeds", type=positive_int, default=5)
+    curves.add_argument("--iterations", type=positive_int, default=20)
+    curves.add_argument("--episodes-per-iteration", type=positive_int, default=200)
+    curves.add_argument("--eval-episodes", type=positive_int, default=1000)
     cmap = parser.add_argument_group("convergence map")
     cmap.add_argument(
         "--map-variants", nargs="+", choices=list(VARIANTS), default=["plain", "remedy"]
     )
-    cmap.add_argument("--map-epsilons", nargs="+", type=float, default=[0.1, 0.5, 1.0, 2.0])
-    cmap.add_argument("--map-episodes", nargs="+", type=int, default=[25, 50, 100, 200, 400])
-    cmap.add_argument("--map-budget", type=int, default=2000, help="episodes per cell")
+    cmap.add_argument(
+        "--map-epsilons", nargs="+", type=positive_float, default=[0.1, 0.5, 1.0, 2.0]
+    )
+    cmap.add_argument(
+        "--map-episodes", nargs="+", type=positive_int, default=[25, 50, 100, 200, 400]
+    )
+    cmap.add_argument("--map-budget", type=positive_int, default=2000, help="episodes per cell")
     cmap.add_argument(
         "--map-inits", nargs="+", default=["uniform", "distance@0.5", "distance@0.8", "poor@0.24"]
     )
-    cmap.add_argument("--map-seeds", type=int, default=1)
-    cmap.add_argument("--map-eval-episodes", type=int, default=500)
+    cmap.add_argument("--map-seeds", type=positive_int, default=1)
+    cmap.add_argument("--map-eval-episodes", type=positive_int, default=500)
     run = parser.add_argument_group("running")
-    run.add_argument("--jobs", type=int, default=1, help="processes, each with its own backend")
-    run.add_argument("--threads", type=int, default=None, help="simulation threads per process")
+    run.add_argument("--jobs", type=workers, default=1, help="processes, each with its own backend")
+    run.add_argument("--threads", type=workers, default=None, help="simulation threads per process")
     run.add_argument("--quick", action="store_true", help="both studies, a small budget")
     run.add_argument("--report-only", action="store_true", help="only results and figures")
     if "--quick" in (sys.argv[1:] if argv is None else argv):
@@ -740,7 +765,7 @@ def main(argv: list[str] | None = None) -> int:
 
     def write_results(results: list) -> dict:
         doc = build_results(jobs, results, args, extra | {"seconds": time.perf_counter() - t0})
-        atomic_write_text(out / "results.json", json.dumps(doc, indent=1) + "\n")
+        atomic_write_text(out / "results.json", strict_json(doc, indent=1) + "\n")
         return doc
 
     if args.report_only:
@@ -750,7 +775,7 @@ def main(argv: list[str] | None = None) -> int:
     doc = write_results(results)
     figures = write_figures(doc, args, out)
     print(
-        json.dumps(
+        strict_json(
             {
                 "jobs_done": doc["jobs_done"],
                 "jobs": doc["jobs"],
@@ -807,4 +832,4 @@ def print_summary(doc: dict) -> None:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_script(main))

@@ -11,8 +11,6 @@ runs, each seeded by (seed, problem, method, chunk), so results do not depend on
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import sys
 import time
@@ -36,6 +34,18 @@ from reps.benchmarks.learning_curves import learning_curves  # noqa: E402
 from reps.benchmarks.toy import double_chain, random_policies, single_chain, two_state  # noqa: E402
 from reps.mdp import optimal_average_reward  # noqa: E402
 from reps.policy_iteration import REPSLearner  # noqa: E402
+from tabletennis.base.limits import strict_json  # noqa: E402
+from tabletennis.cli.scripting import (  # noqa: E402
+    ScriptParser,
+    json_file,
+    non_negative_float,
+    non_negative_int,
+    output_folder,
+    positive_float,
+    positive_int,
+    run_script,
+    workers,
+)
 
 PROBLEMS = {"two_state": two_state, "single_chain": single_chain, "double_chain": double_chain}
 METHODS = ("reps", "nac", "vanilla_pg")
@@ -180,24 +190,30 @@ def method_configs(tuned: Path, epsilon: float, reuse: int = 0) -> dict[str, dic
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=150, help="learning runs (default 150)")
-    parser.add_argument("--out", type=Path, required=True, help="output directory")
-    parser.add_argument("--updates", type=int, default=100, help="policy updates per run")
-    parser.add_argument("--steps", type=int, default=200, help="samples per update (paper: 200)")
-    parser.add_argument("--epsilon", type=float, default=REPS_EPSILON, help="REPS KL bound")
+    parser = ScriptParser(description=__doc__.splitlines()[0])
     parser.add_argument(
-        "--reuse", type=int, default=REPS_REUSE, help="REPS sample re-use (footnote 2)"
+        "--runs", type=positive_int, default=150, help="learning runs (default 150)"
+    )
+    parser.add_argument("--out", type=output_folder, required=True, help="output directory")
+    parser.add_argument("--updates", type=positive_int, default=100, help="policy updates per run")
+    parser.add_argument(
+        "--steps", type=positive_int, default=200, help="samples per update (paper: 200)"
+    )
+    parser.add_argument(
+        "--epsilon", type=positive_float, default=REPS_EPSILON, help="REPS KL bound"
+    )
+    parser.add_argument(
+        "--reuse", type=non_negative_int, default=REPS_REUSE, help="REPS sample re-use (footnote 2)"
     )
     parser.add_argument(
         "--init-scale",
-        type=float,
+        type=non_negative_float,
         default=1.0,
         help="spread of the random initial policies: logits N(0, s^2) (default 1; 0 = uniform)",
     )
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    parser.add_argument("--tuned", type=Path, default=TUNED_PATH, help="tuning record (JSON)")
+    parser.add_argument("--seed", type=non_negative_int, default=0)
+    parser.add_argument("--workers", type=workers, default=os.cpu_count() or 1)
+    parser.add_argument("--tuned", type=json_file, default=TUNED_PATH, help="tuning record (JSON)")
     args = parser.parse_args(argv)
     if args.runs <= 0 or args.updates <= 0 or args.steps <= 0 or not args.epsilon > 0:
         parser.error("--runs, --updates, --steps and --epsilon must be positive")
@@ -251,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
         "sampling": "stationary",
         "seconds": elapsed,
     }
-    (args.out / "results.json").write_text(json.dumps({**results, "meta": meta}, indent=1))
+    (args.out / "results.json").write_text(strict_json({**results, "meta": meta}, indent=1))
     for problem in PROBLEMS:
         finals = ", ".join(f"{m} {results[problem][m]['final']:.3f}" for m in METHODS)
         print(f"{problem}: {finals} (optimum {results[problem]['reps']['optimum']:g})")
@@ -260,4 +276,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_script(main))

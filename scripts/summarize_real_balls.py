@@ -22,6 +22,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from tabletennis.base.files import atomic_write_text  # noqa: E402
+from tabletennis.base.limits import strict_json  # noqa: E402
 from tabletennis.io.plots import curve_panels  # noqa: E402
 from tabletennis.runs.evaluation import wilson_interval  # noqa: E402
 
@@ -124,8 +125,8 @@ def main(argv: list[str] | None = None) -> int:
                      ceilings=ceilings, finals=finals, episodes_per_iteration=200,
                      title="REPS on the gating (bars: fresh-episode finals; "
                            "dashed: oracle)")  # fmt: skip
-    atomic_write_text(args.out / "results.json", json.dumps(results, indent=1))
-    print(json.dumps(results, indent=1))
+    atomic_write_text(args.out / "results.json", strict_json(results, indent=1))
+    print(strict_json(results, indent=1))
     return 0
 
 

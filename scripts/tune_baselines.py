@@ -9,8 +9,6 @@ setting per (problem, method) is recorded with every score, so the choice can be
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import sys
 from pathlib import Path
@@ -19,18 +17,30 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 # reproduce_toy defaults BLAS to one thread before it loads numpy
 from reproduce_toy import PROBLEMS, run_all  # noqa: E402
 
+from tabletennis.base.limits import strict_json  # noqa: E402
+from tabletennis.cli.scripting import (  # noqa: E402
+    ScriptParser,
+    non_negative_int,
+    output_file,
+    positive_int,
+    run_script,
+    workers,
+)
+
 LEARNING_RATES = [0.003, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0]
 MOMENTA = [0.0, 0.5, 0.9]
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=20)
-    parser.add_argument("--updates", type=int, default=100)
-    parser.add_argument("--steps", type=int, default=200)
-    parser.add_argument("--seed", type=int, default=1, help="differs from the reproduction's 0")
-    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
-    parser.add_argument("--out", type=Path, required=True)
+    parser = ScriptParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=positive_int, default=20)
+    parser.add_argument("--updates", type=positive_int, default=100)
+    parser.add_argument("--steps", type=positive_int, default=200)
+    parser.add_argument(
+        "--seed", type=non_negative_int, default=1, help="differs from the reproduction's 0"
+    )
+    parser.add_argument("--workers", type=workers, default=os.cpu_count() or 1)
+    parser.add_argument("--out", type=output_file, required=True)
     args = parser.parse_args(argv)
     tasks = [
         (p, m, {"learning_rate": lr, "momentum": mo})
@@ -63,9 +73,9 @@ def main(argv: list[str] | None = None) -> int:
         "chosen": chosen,
         "scores": scores,
     }
-    args.out.write_text(json.dumps(record, indent=1))
+    args.out.write_text(strict_json(record, indent=1))
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_script(main))

@@ -38,6 +38,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from test_evaluation import FakeBackend, FakeLibrary, FakeSource  # noqa: E402
 
 from tabletennis.base.files import atomic_write_text  # noqa: E402
+from tabletennis.base.limits import strict_json  # noqa: E402
+from tabletennis.cli.scripting import (  # noqa: E402
+    ScriptParser,
+    non_negative_int,
+    output_file,
+    positive_int,
+    run_script,
+)
 from tabletennis.learning.training import TrainingConfig, train  # noqa: E402
 from tabletennis.policy.learner_settings import LEARNER_SETTINGS  # noqa: E402
 
@@ -79,13 +87,15 @@ def curves(method: str, setting: dict, args: argparse.Namespace) -> np.ndarray:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=5)
-    parser.add_argument("--iterations", type=int, default=10)
-    parser.add_argument("--episodes", type=int, default=200)
-    parser.add_argument("--seed", type=int, default=1000, help="differs from the tests' seeds")
+    parser = ScriptParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=positive_int, default=5)
+    parser.add_argument("--iterations", type=positive_int, default=10)
+    parser.add_argument("--episodes", type=positive_int, default=200)
+    parser.add_argument(
+        "--seed", type=non_negative_int, default=1000, help="differs from the tests' seeds"
+    )
     parser.add_argument("--methods", nargs="+", choices=list(GRID), default=list(GRID))
-    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--out", type=output_file, required=True)
     args = parser.parse_args(argv)
     settings = {
         "seeds": args.seeds,
@@ -122,9 +132,9 @@ def main(argv: list[str] | None = None) -> int:
         "chosen": chosen,
         "scores": scores,
     }
-    atomic_write_text(args.out, json.dumps(record, indent=1) + "\n")
+    atomic_write_text(args.out, strict_json(record, indent=1) + "\n")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_script(main))

@@ -11,9 +11,8 @@ steps to the goal (the measure the reproduction compares). Writes the ranking an
 
 from __future__ import annotations
 
-import argparse
 import itertools
-import json
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -21,6 +20,15 @@ from pathlib import Path
 import numpy as np
 
 from reps.benchmarks.sarsa import SarsaConfig, sarsa_lambda
+from tabletennis.base.limits import strict_json  # noqa: E402
+from tabletennis.cli.scripting import (  # noqa: E402
+    ScriptParser,
+    non_negative_int,
+    output_file,
+    positive_int,
+    run_script,
+    workers,
+)
 
 ALPHAS = (0.2, 0.3, 0.5, 0.7, 1.0, 1.3, 1.6)
 LAMBDAS = (0.7, 0.9, 0.95)
@@ -34,14 +42,20 @@ def run_chunk(args: tuple[list[SarsaConfig], int, int]) -> list[int]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=40_000, help="environment steps per lane")
-    parser.add_argument("--seeds", type=int, default=4, help="seeds per config")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--max-steps", type=int, default=1000, help="step limit per episode")
+    parser = ScriptParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--steps", type=positive_int, default=40_000, help="environment steps per lane"
+    )
+    parser.add_argument("--seeds", type=positive_int, default=4, help="seeds per config")
+    parser.add_argument("--seed", type=non_negative_int, default=0)
+    parser.add_argument(
+        "--max-steps", type=positive_int, default=1000, help="step limit per episode"
+    )
     parser.add_argument("--start", default="uniform", help="start distribution")
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--out", type=Path, default=Path(__file__).with_name("tune_sarsa.json"))
+    parser.add_argument("--workers", type=workers, default=2)
+    parser.add_argument(
+        "--out", type=output_file, default=Path(__file__).with_name("tune_sarsa.json")
+    )
     args = parser.parse_args()
 
     grid = list(itertools.product(ALPHAS, LAMBDAS, EPSILONS))
@@ -83,9 +97,9 @@ def main() -> None:
         "best": ranking[0],
         "ranking": ranking,
     }
-    args.out.write_text(json.dumps(out, indent=1) + "\n")
-    print(json.dumps(out["best"]), f"wall {wall:.0f} s")
+    args.out.write_text(strict_json(out, indent=1) + "\n")
+    print(strict_json(out["best"]), f"wall {wall:.0f} s")
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_script(main))

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from tabletennis.base.errors import StdoutError, UsageError
-from tabletennis.base.files import check_writable_folder
+from tabletennis.base.files import check_writable_folder, write_target
 from tabletennis.base.limits import MAX_COUNT, check_utf8_path, strict_json
 from tabletennis.base.limits import check_memory as check_memory  # re-exported
 from tabletennis.base.options import OPTION
@@ -345,7 +345,7 @@ def check_output_file(path: Path, option: str = "--out", suffixes: tuple[str, ..
             if not ancestor.is_dir():
                 raise UsageError(f"cannot write {option} {path}: {ancestor} is not a folder")
             break
-    check_writable_folder(path.parent, f"{option} {path}")
+    check_writable_folder(write_target(path).parent, f"{option} {path}")  # a link's target
 
 
 def check_video_output(path: Path, option: str = "--video") -> None:
