@@ -8,7 +8,10 @@ update π_{k+1}(a|s) ∝ π_k(a|s) exp(δ(s, a)/η). With indicator features, th
 stationarity constraint of a class of the sampled transition graph that is entered but never left
 (or left but never entered) in the data is dropped and the level of θ on it pinned
 (:func:`pin_one_sided_classes`): otherwise it forces p = 0 on every move into a state the data
-have not left, the move towards the far end of a chain.
+have not left, the move towards the far end of a chain. An optional entropy bound, in the manner
+of MORE (Abdolmaleki et al. 2015), shortens the actor's step so that the policy's mean entropy
+over the sampled states falls by at most a given amount per update
+(:func:`entropy_bounded_step`).
 """
 
 from __future__ import annotations
@@ -20,9 +23,11 @@ import numpy as np
 from scipy.linalg import null_space
 from scipy.sparse import csr_array
 from scipy.sparse.csgraph import connected_components
+from scipy.special import entr
 
-from reps.dual import MIN_STATE_MASS, actor_update, solve_dual
+from reps.dual import MIN_STATE_MASS, actor_update, dual_weights, kl_divergence, solve_dual
 from reps.mdp import Transitions
+from reps.softmax import largest_feasible_step
 from reps.validation import (
     check_epsilon,
     check_finite_array,
@@ -236,10 +241,11 @@ class PolicyIterationResult:
         policy: π_{k+1} (S, A).
         theta: value-function parameters θ (d,).
         eta: the temperature η.
-        kl: KL(p ‖ q) over the visited pairs.
+        kl: KL(p ‖ q) over the visited pairs of the applied update, p ∝ q exp(β δ/η).
         bellman_errors: δ(s, a) (S, A), with the fallback filled in for unvisited pairs.
         visited: which (s, a) pairs had samples (S, A).
         success: whether the dual was minimised successfully.
+        step: the actor's step β ∈ [0, 1] (1 without an entropy bound).
     """
 
     policy: np.ndarray
@@ -249,6 +255,58 @@ class PolicyIterationResult:
     bellman_errors: np.ndarray
     visited: np.ndarray
     success: bool
+    step: float = 1.0
+
+
+def weighted_entropy(policy: np.ndarray, state_weights: np.ndarray) -> float:
+    """The state-weighted mean entropy Σ_s w(s) H(π(·|s)) (nats), w normalised to sum 1.
+
+    Args:
+        policy: π (S, A), rows are distributions (0 log 0 = 0).
+        state_weights: w (S,), non-negative with a positive sum (e.g. visit counts).
+
+    Returns:
+        The mean entropy.
+    """
+    w = np.asarray(state_weights, dtype=np.float64)
+    return float(w @ entr(policy).sum(axis=1) / w.sum())
+
+
+def entropy_bounded_step(
+    prior_policy: np.ndarray,
+    delta: np.ndarray,
+    eta: float,
+    state_weights: np.ndarray,
+    entropy_loss: float,
+    iterations: int = 50,
+) -> float:
+    """The largest actor step β ∈ [0, 1] that keeps the mean entropy within ``entropy_loss``.
+
+    The actor with step β is π_β(a|s) ∝ π_old(a|s) exp(β δ(s, a)/η); the bound is
+    Σ_s w(s) H(π_β(·|s)) ≥ Σ_s w(s) H(π_old(·|s)) − ``entropy_loss``. β = 0 (π_old) is feasible
+    and β is found by bisection (:func:`reps.softmax.largest_feasible_step`), which only returns
+    feasible steps. Along the tilt the per-state KL(π_β ‖ π_old) grows with β, so the step
+    keeps any KL bound that β = 1 meets.
+
+    Args:
+        prior_policy: π_old (S, A).
+        delta: Bellman errors δ (S, A).
+        eta: the temperature η > 0.
+        state_weights: w (S,), e.g. the states' visit counts in the samples.
+        entropy_loss: the largest allowed drop of the mean entropy (nats, ≥ 0).
+        iterations: bisection steps.
+
+    Returns:
+        The step β.
+    """
+    floor = weighted_entropy(prior_policy, state_weights) - entropy_loss
+
+    def feasible(step: float) -> bool:
+        return (
+            weighted_entropy(actor_update(prior_policy, step * delta, eta), state_weights) >= floor
+        )
+
+    return largest_feasible_step(feasible, 1.0, iterations)
 
 
 def policy_iteration_update(
@@ -259,6 +317,7 @@ def policy_iteration_update(
     *,
     ridge: float = 0.0,
     pin_unsupported: bool = True,
+    entropy_loss: float | None = None,
 ) -> PolicyIterationResult:
     """One step of REPS policy iteration (Table 2) from samples of the prior policy.
 
@@ -280,22 +339,20 @@ def policy_iteration_update(
         pin_unsupported: with indicator features, pin the level of θ on closed classes of the
             sampled transitions that are entered from outside instead of forcing p = 0 on their
             entries (:func:`pin_one_sided_classes`; default True).
+        entropy_loss: optional bound (nats) on the drop of the policy's visit-weighted mean
+            entropy; the actor takes the step β of :func:`entropy_bounded_step` (None: β = 1).
 
     Returns:
         The :class:`PolicyIterationResult`.
 
     Raises:
-        ValueError: on ε ≤ 0, no or malformed samples, NaN rewards or mismatched shapes.
+        ValueError: on ε ≤ 0, a negative or non-finite entropy loss, no or malformed samples,
+            NaN rewards or mismatched shapes.
     """
     epsilon = check_epsilon(epsilon)
-    prior = np.asarray(prior_policy, dtype=np.float64)
-    if prior.ndim != 2:
-        raise ValueError(f"prior_policy must be (S, A), got shape {prior.shape}")
-    S, A = prior.shape
-    features = check_matrix("features", features, S)
-    features = np.asarray(features.todense()) if hasattr(features, "todense") else features
-    check_samples(samples, S, A)
-    averages = average_pairs(samples, features, A)
+    _check_entropy_loss(entropy_loss)
+    prior, features = _checked_policy_and_features(samples, prior_policy, features)
+    averages = average_pairs(samples, features, prior.shape[1])
     pin = (
         pin_one_sided_classes(samples, features)[1]
         if pin_unsupported
@@ -316,16 +373,50 @@ def policy_iteration_update(
     delta = np.where(visited, delta, mean_delta[:, None])
     p_state = _pair_table(averages.pairs, result.weights, prior.shape)
     determined = p_state.sum(axis=1) > MIN_STATE_MASS
-    policy = np.where(determined[:, None], actor_update(prior, delta, result.eta), prior)
+    step, kl = 1.0, result.kl
+    if entropy_loss is not None:
+        moved = np.where(determined[:, None], delta, 0.0)
+        step = entropy_bounded_step(prior, moved, result.eta, state_counts, entropy_loss)
+        kl = _tilt_kl(result, averages.counts, step)
+    tilted = actor_update(prior, step * delta, result.eta)
     return PolicyIterationResult(
-        policy=policy,
+        policy=np.where(determined[:, None], tilted, prior),
         theta=pin @ result.theta,
         eta=result.eta,
-        kl=result.kl,
+        kl=kl,
         bellman_errors=delta,
         visited=visited,
         success=result.success,
+        step=step,
     )
+
+
+def _checked_policy_and_features(
+    samples: Samples, prior_policy: np.ndarray, features: Any
+) -> tuple[np.ndarray, np.ndarray]:
+    """The prior (S, A) and dense features (S, d), checked with the samples against them."""
+    prior = np.asarray(prior_policy, dtype=np.float64)
+    if prior.ndim != 2:
+        raise ValueError(f"prior_policy must be (S, A), got shape {prior.shape}")
+    S, A = prior.shape
+    features = check_matrix("features", features, S)
+    features = np.asarray(features.todense()) if hasattr(features, "todense") else features
+    check_samples(samples, S, A)
+    return prior, features
+
+
+def _tilt_kl(result: BellmanDualResult, counts: np.ndarray, step: float) -> float:
+    """KL(p_β ‖ q) of the shortened update p_β ∝ q exp(β δ/η) (the dual's KL at β = 1)."""
+    if step == 1.0:
+        return result.kl
+    q = counts / counts.sum()
+    return kl_divergence(dual_weights(step * result.delta, result.eta, np.log(q)), q)
+
+
+def _check_entropy_loss(entropy_loss: float | None) -> None:
+    """ValueError unless ``entropy_loss`` is None or finite and ≥ 0."""
+    if entropy_loss is not None and not (np.isfinite(entropy_loss) and entropy_loss >= 0):
+        raise ValueError(f"entropy_loss must be finite and >= 0, got {entropy_loss}")
 
 
 def _pair_table(
@@ -375,6 +466,8 @@ class REPSLearner:
         ridge: λ ≥ 0 of :func:`solve_bellman_dual` (soft stationarity).
         pin_unsupported: see :func:`policy_iteration_update`.
         mixture: ``"visits"`` (default) or ``"mean"``, the actor's prior with re-use.
+        entropy_loss: optional bound (nats per update) on the drop of the policy's mean entropy
+            at the sampled states (see :func:`policy_iteration_update`; default None).
     """
 
     def __init__(
@@ -386,7 +479,10 @@ class REPSLearner:
         ridge: float = 0.0,
         pin_unsupported: bool = True,
         mixture: str = "visits",
+        entropy_loss: float | None = None,
     ) -> None:
+        _check_entropy_loss(entropy_loss)
+        self.entropy_loss = entropy_loss
         self.ridge = ridge
         self.policies = np.array(initial_policies, dtype=np.float64)
         self.features = features
@@ -427,6 +523,7 @@ class REPSLearner:
                 self.epsilon,
                 ridge=self.ridge,
                 pin_unsupported=self.pin_unsupported,
+                entropy_loss=self.entropy_loss,
             )
             self.failures += not result.success
             self.policies[r] = result.policy

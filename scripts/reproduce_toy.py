@@ -167,18 +167,24 @@ def plot_problem(
     plt.close(fig)
 
 
-def method_configs(tuned: Path, epsilon: float, reuse: int = 0) -> dict[str, dict[str, dict]]:
-    """The meta-parameters of every method on every problem (baselines from the tuning record)."""
+def method_configs(
+    tuned: Path, epsilon: float, reuse: int = 0, entropy_loss: float | None = None
+) -> dict[str, dict[str, dict]]:
+    """The meta-parameters of every method on every problem (baselines from the tuning record).
+
+    REPS's ``entropy_loss`` (nats per update) appears in its config only when it is set.
+    """
+    reps: dict = {
+        "epsilon": epsilon,
+        "reuse": reuse,
+        "pin_unsupported": REPS_PIN_UNSUPPORTED,
+        "mixture": REPS_MIXTURE,
+    }
+    if entropy_loss is not None:
+        reps["entropy_loss"] = entropy_loss
     out: dict[str, dict[str, dict]] = {}
     for problem in PROBLEMS:
-        out[problem] = {
-            "reps": {
-                "epsilon": epsilon,
-                "reuse": reuse,
-                "pin_unsupported": REPS_PIN_UNSUPPORTED,
-                "mixture": REPS_MIXTURE,
-            }
-        }
+        out[problem] = {"reps": dict(reps)}
         for method in ("nac", "vanilla_pg"):
             c = tuned_config(method, problem, tuned)
             out[problem][method] = {
@@ -211,6 +217,14 @@ def main(argv: list[str] | None = None) -> int:
         default=1.0,
         help="spread of the random initial policies: logits N(0, s^2) (default 1; 0 = uniform)",
     )
+    parser.add_argument(
+        "--entropy-loss",
+        type=non_negative_float,
+        default=None,
+        metavar="NATS",
+        help="REPS entropy bound: the largest drop of the policy's mean entropy per update "
+        "(default: none)",
+    )
     parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--workers", type=workers, default=os.cpu_count() or 1)
     parser.add_argument("--tuned", type=json_file, default=TUNED_PATH, help="tuning record (JSON)")
@@ -221,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--reuse must be >= 0")
     if not args.init_scale >= 0:
         parser.error("--init-scale must be >= 0")
-    configs = method_configs(args.tuned, args.epsilon, args.reuse)
+    configs = method_configs(args.tuned, args.epsilon, args.reuse, args.entropy_loss)
     tasks = [(p, m, configs[p][m]) for p in PROBLEMS for m in METHODS]
     start = time.perf_counter()
     curves = run_all(

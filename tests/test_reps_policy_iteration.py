@@ -10,15 +10,18 @@ from reps.benchmarks.baselines import (
 )
 from reps.benchmarks.learning_curves import learning_curves
 from reps.benchmarks.toy import random_policies, single_chain, two_state
+from reps.dual import dual_weights, kl_divergence
 from reps.mdp import average_reward, sample_stationary, stationary_distribution, uniform_policy
 from reps.policy_iteration import (
     REPSLearner,
     Samples,
     average_pairs,
+    entropy_bounded_step,
     indicator_columns,
     mixture_policy,
     pin_one_sided_classes,
     policy_iteration_update,
+    weighted_entropy,
 )
 
 
@@ -121,6 +124,60 @@ def test_policy_iteration_update_properties(epsilon):
     assert average_reward(mdp, res.policy) > average_reward(mdp, pi)
 
 
+@pytest.mark.parametrize("entropy_loss", [0.0, 0.01, 0.03])
+def test_entropy_bound_limits_the_drop_and_keeps_the_kl_bound(entropy_loss):
+    mdp = single_chain()
+    pi = uniform_policy(mdp)
+    samples = _samples(mdp, pi, 2000, 1)
+    visits = np.bincount(samples.states, minlength=5)
+    free = policy_iteration_update(samples, pi, np.eye(5), 2.0)
+    res = policy_iteration_update(samples, pi, np.eye(5), 2.0, entropy_loss=entropy_loss)
+    h_old = weighted_entropy(pi, visits)
+    assert weighted_entropy(free.policy, visits) < h_old - 0.05  # the bound is active
+    assert weighted_entropy(res.policy, visits) >= h_old - entropy_loss - 1e-12
+    assert 0.0 <= res.step < 1.0
+    # Bisection finds the boundary: the entropy drop is the whole allowance.
+    assert weighted_entropy(res.policy, visits) == pytest.approx(h_old - entropy_loss, abs=1e-6)
+    # The KL bound holds for the applied update, and the reported KL is its KL.
+    avg = average_pairs(samples, np.eye(5), 2)
+    q = avg.counts / avg.counts.sum()
+    p = dual_weights(res.step * (free.bellman_errors.reshape(-1)[avg.pairs]), res.eta, np.log(q))
+    assert res.kl == pytest.approx(kl_divergence(p, q)) and res.kl <= 2.0 + 1e-6
+    assert res.kl <= free.kl + 1e-12
+    # The actor is the tilt π_old exp(β δ/η).
+    shift = np.log(res.policy) - np.log(pi) - res.step * res.bellman_errors / res.eta
+    np.testing.assert_allclose(shift - shift[:, :1], 0.0, atol=1e-8)
+
+
+def test_entropy_bound_default_and_slack_leave_the_update_unchanged():
+    mdp = single_chain()
+    pi = random_policies(mdp, 1, np.random.default_rng(5))[0]
+    samples = _samples(mdp, pi, 2000, 1)
+    free = policy_iteration_update(samples, pi, np.eye(5), 0.5)
+    slack = policy_iteration_update(samples, pi, np.eye(5), 0.5, entropy_loss=10.0)
+    assert free.step == slack.step == 1.0
+    np.testing.assert_array_equal(free.policy, slack.policy)
+    assert free.kl == slack.kl
+    with pytest.raises(ValueError, match="entropy_loss"):
+        policy_iteration_update(samples, pi, np.eye(5), 0.5, entropy_loss=-0.1)
+    with pytest.raises(ValueError, match="entropy_loss"):
+        REPSLearner(pi[None], np.eye(5), 0.5, entropy_loss=float("nan"))
+
+
+def test_entropy_bounded_step_returns_only_feasible_steps():
+    # A tilt towards the rarer action first raises the entropy, then lowers it.
+    prior = np.array([[0.9, 0.1], [0.5, 0.5]])
+    delta = np.array([[0.0, 4.0], [1.0, 0.0]])
+    weights = np.array([3.0, 1.0])
+    for loss in (0.0, 0.05, 0.3):
+        step = entropy_bounded_step(prior, delta, 1.0, weights, loss)
+        new = np.exp(np.log(prior) + step * delta)
+        new /= new.sum(1, keepdims=True)
+        assert weighted_entropy(new, weights) >= weighted_entropy(prior, weights) - loss - 1e-12
+    assert entropy_bounded_step(prior, delta, 1.0, weights, 5.0) == 1.0
+    assert weighted_entropy(prior, np.array([0.0, 1.0])) == pytest.approx(np.log(2))
+
+
 def test_unvisited_pairs_and_states_fall_back():
     pi = np.array([[0.7, 0.3], [0.4, 0.6]])
     # Only state 0 with action 0 (stay): state 1 unvisited, action 1 of state 0 unvisited.
@@ -174,6 +231,21 @@ def test_reps_learning_improves_and_is_seeded(reuse, updates):
     a, b = run(), run()
     np.testing.assert_array_equal(a, b)
     assert a[:, -1].mean() > a[:, 0].mean() + 1.0
+
+
+def test_reps_learner_with_entropy_bound_is_seeded_and_slower_to_commit():
+    mdp = single_chain()
+    pols = random_policies(mdp, 4, np.random.default_rng(0))
+
+    def run(entropy_loss):
+        learner = REPSLearner(pols, np.eye(5), 2.0, reuse=2, entropy_loss=entropy_loss)
+        learning_curves(mdp, learner, 3, 200, np.random.default_rng(1))
+        return learner.policies
+
+    bounded, free = run(0.02), run(None)
+    np.testing.assert_array_equal(bounded, run(0.02))
+    entropy = [[weighted_entropy(p[r], np.ones(5)) for r in range(4)] for p in (bounded, free)]
+    assert np.all(np.array(entropy[0]) > np.array(entropy[1]))
 
 
 def test_gradient_estimates_point_uphill():

@@ -44,3 +44,19 @@ def test_reproduce_toy_rejects_bad_arguments(tmp_path):
     result = _run(tmp_path, "--epsilon", "-1")
     assert result.returncode == 2
     assert "epsilon" in result.stderr
+
+
+def test_reproduce_toy_entropy_bound_is_optional(tmp_path):
+    default = _run(tmp_path / "a")
+    slack = _run(tmp_path / "b", "--entropy-loss", "100")
+    assert default.returncode == 0 and slack.returncode == 0, slack.stderr
+    a = json.loads((tmp_path / "a" / "results.json").read_text())
+    b = json.loads((tmp_path / "b" / "results.json").read_text())
+    for problem in ("two_state", "single_chain", "double_chain"):
+        assert "entropy_loss" not in a[problem]["reps"]["config"]
+        assert b[problem]["reps"]["config"]["entropy_loss"] == 100.0
+        # A bound that never binds leaves every curve as it is without one.
+        assert b[problem]["reps"]["curve"] == a[problem]["reps"]["curve"]
+    bad = _run(tmp_path / "c", "--entropy-loss", "-1")
+    assert bad.returncode == 2
+    assert "entropy-loss" in bad.stderr
