@@ -42,6 +42,7 @@ from reps.softmax import (
 from tabletennis.base.defaults import DEFAULT_TEMPERATURE as DEFAULT_TEMPERATURE  # re-exported
 from tabletennis.base.errors import UsageError
 from tabletennis.base.files import atomic_write_text
+from tabletennis.base.limits import MAX_WEIGHT, strict_json
 from tabletennis.base.schema import parse_json, require_array, require_mapping
 from tabletennis.physics.constants import HITTING_PLANE_X
 from tabletennis.policy.features import AFFINE_COLUMNS, StimulusFeatures
@@ -50,8 +51,6 @@ from tabletennis.stimulus.types import Stimulus
 
 POLICY_FORMAT = "tabletennis-gating-policy"
 POLICY_VERSION = 1
-#: Largest magnitude of a gating weight a file may hold (larger ones overflow the logits).
-MAX_WEIGHT = 1e100
 
 #: Names of the built-in initial policies (anything else is read as a policy file).
 INITIAL_POLICIES = ("uniform", "distance")
@@ -366,7 +365,7 @@ class GatingPolicy:
 
     def save(self, path: str | os.PathLike) -> None:
         """Write the policy file atomically (JSON; floats round-trip exactly)."""
-        atomic_write_text(path, json.dumps(self.to_dict()) + "\n")
+        atomic_write_text(path, strict_json(self.to_dict()) + "\n")
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "policy") -> GatingPolicy:

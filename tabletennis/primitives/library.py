@@ -25,6 +25,7 @@ import numpy as np
 
 from tabletennis.base.errors import UsageError
 from tabletennis.base.files import atomic_write_text
+from tabletennis.base.limits import strict_json
 from tabletennis.base.schema import parse_json, require_array, require_list, require_number
 from tabletennis.physics.arm import HOME_QPOS, JOINT_LIMITS, VELOCITY_LIMITS
 from tabletennis.physics.constants import BALL_RADIUS, HITTING_PLANE_X, TIMESTEP
@@ -201,7 +202,7 @@ class PrimitiveLibrary:
     def save(self, path: str | os.PathLike) -> Path:
         """Write the library as JSON, atomically (write to a temporary file, then rename)."""
         path = Path(path)
-        atomic_write_text(path, json.dumps(self.to_dict(), indent=1))
+        atomic_write_text(path, strict_json(self.to_dict(), indent=1))
         return path
 
 

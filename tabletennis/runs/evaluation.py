@@ -106,7 +106,7 @@ def play_policy(
     batches = math.ceil(episodes / batch_size)
     played: list[tuple[np.ndarray, ...]] = []
     counts: dict[str, int] = {}
-    seconds = 0.0
+    seconds, done, returned = 0.0, 0, 0.0
     # a cluster backend asks for more batches at a time to keep every worker busy
     per_round = max(1, int(getattr(backend, "batches_per_round", BATCHES_PER_ROUND)))
     for r0 in range(0, batches, per_round):
@@ -122,9 +122,10 @@ def play_policy(
             played.append((phi, actions, logp, np.asarray(res.reward, float), res.label))
             for k, v in _outcome_counts(res).items():
                 counts[k] = counts.get(k, 0) + v
+        done += sum(len(res.reward) for res in results)
+        returned += sum(float(np.sum(res.reward)) for res in results)
         if progress is not None:
-            rate = float(np.concatenate([p[3] for p in played]).mean())
-            progress(sum(len(p[3]) for p in played), episodes, {"success_rate": rate})
+            progress(done, episodes, {"success_rate": returned / done})
     phi, actions, log_prob, reward, label = (np.concatenate(c) for c in zip(*played, strict=True))
     return PlayedEpisodes(phi, actions, log_prob, reward, np.asarray(label), counts, seconds)
 
