@@ -181,6 +181,14 @@ def main() -> None:
     parser.add_argument("--actor-prior", default="mixture", choices=["mixture", "current"])
     parser.add_argument("--actor-ridge", type=non_negative_float, default=1.0)
     parser.add_argument(
+        "--entropy-loss",
+        type=non_negative_float,
+        default=None,
+        metavar="NATS",
+        help="REPS entropy bound: the largest drop of the policy's mean entropy per update "
+        "(default: none)",
+    )
+    parser.add_argument(
         "--dual-iterations", type=positive_int, default=300, help="REPS critic's cap"
     )
     parser.add_argument(
@@ -214,6 +222,8 @@ def main() -> None:
         },
         "sarsa": {"alpha": SARSA_ALPHA, "lam": SARSA_LAMBDA, "epsilon": SARSA_EPSILON, **common},
     }
+    if args.entropy_loss is not None:
+        params["reps"]["entropy_loss"] = args.entropy_loss
     tasks = [(m, r, params) for r in range(args.runs) for m in args.methods]
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()

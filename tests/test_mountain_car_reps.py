@@ -1,9 +1,12 @@
+import dataclasses
+
 import numpy as np
 import pytest
 
 from reps.benchmarks.mountain_car import default_tile_coder
 from reps.benchmarks.mountain_car_reps import (
     RepsMountainCarConfig,
+    entropy_bounded_logit_step,
     feature_differences,
     fit_gibbs_policy,
     mixture_ratio,
@@ -11,7 +14,7 @@ from reps.benchmarks.mountain_car_reps import (
     regress_bellman_errors,
     reps_mountain_car,
 )
-from reps.softmax import gumbel_max_sample
+from reps.softmax import gumbel_max_sample, log_softmax, mean_entropy
 
 
 def test_feature_differences_telescope_along_a_chain():
@@ -123,6 +126,31 @@ def test_reps_with_reuse_and_likelihood_actor_improves_and_is_deterministic():
         RepsMountainCarConfig(actor="greedy")
     with pytest.raises(ValueError):
         RepsMountainCarConfig(reuse=0)
+
+
+def test_entropy_bound_shortens_the_actor_step_and_keeps_the_entropy():
+    coder = default_tile_coder()
+    rng = np.random.default_rng(3)
+    states = np.column_stack([rng.uniform(-1.2, 0.5, 300), rng.uniform(-0.07, 0.07, 300)])
+    idx = coder.indices(states)
+    logits = policy_logits(rng.normal(size=(3, coder.n_features)) * 0.05, idx)
+    advantage = policy_logits(rng.normal(size=(3, coder.n_features)), idx)
+    h_old = mean_entropy(log_softmax(logits))
+    assert mean_entropy(log_softmax(logits + advantage)) < h_old - 0.1
+    for loss in (0.0, 0.02, 0.1):
+        step = entropy_bounded_logit_step(logits, advantage, 1.0, loss)
+        assert 0.0 <= step < 1.0
+        h_new = mean_entropy(log_softmax(logits + step * advantage))
+        assert h_old - loss - 1e-12 <= h_new <= h_old - loss + 1e-6
+    assert entropy_bounded_logit_step(logits, advantage, 0.5, 10.0) == 0.5
+    cfg = RepsMountainCarConfig(epsilon=2.0, steps_per_update=2000, cars=10, max_steps=300)
+    free = reps_mountain_car(cfg, 4, seed=0)
+    bounded = reps_mountain_car(dataclasses.replace(cfg, entropy_loss=0.01), 4, seed=0)
+    steps = [u.actor_fraction for u in bounded.updates if not u.skipped]
+    assert steps and all(0 <= f < 1 for f in steps)
+    assert all(u.actor_fraction == 1 for u in free.updates if not u.skipped)
+    with pytest.raises(ValueError, match="entropy_loss"):
+        RepsMountainCarConfig(entropy_loss=-1.0)
 
 
 def test_mixture_ratio_is_an_importance_weight():

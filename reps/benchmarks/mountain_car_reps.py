@@ -79,7 +79,9 @@ from reps.softmax import (
     bounded_logit_step,
     fit_weighted_logistic,
     gumbel_max_sample,
+    largest_feasible_step,
     log_softmax,
+    mean_entropy,
 )
 
 ACTORS = ("regression", "wml")
@@ -111,6 +113,9 @@ class RepsMountainCarConfig:
         actor_ridge: the weighted maximum likelihood's L2 pull towards the current weights, in
             units of one sample per feature.
         actor_iterations: L-BFGS-B iterations of the weighted maximum likelihood fit.
+        entropy_loss: optional bound (nats per update) on the drop of the policy's mean entropy
+            at the sampled states: the actor's step is shortened further to meet it (in the
+            manner of MORE); None (default) bounds only the KL.
     """
 
     epsilon: float = 1.0
@@ -127,8 +132,11 @@ class RepsMountainCarConfig:
     actor_prior: str = "mixture"
     actor_ridge: float = 1.0
     actor_iterations: int = 200
+    entropy_loss: float | None = None
 
     def __post_init__(self) -> None:
+        if self.entropy_loss is not None and not 0 <= self.entropy_loss < np.inf:
+            raise ValueError("entropy_loss must be finite and >= 0")
         if not self.epsilon > 0 or not self.ridge > 0 or not self.actor_ridge > 0:
             raise ValueError("epsilon, ridge and actor_ridge must be positive")
         if self.reuse <= 0 or self.actor_iterations <= 0:
@@ -374,22 +382,43 @@ def actor_step(
         fitted = fit_gibbs_policy(
             idx, actions, sample_weights, weights, config.actor_ridge, config.actor_iterations
         )
-        direction = fitted - weights
-        step_size = bounded_logit_step(
-            logits, policy_logits(direction, idx), 1.0, config.epsilon, method="logsumexp"
-        )
-        fraction = step_size
+        direction, unit = fitted - weights, 1.0
     else:
         direction = regress_bellman_errors(idx, actions, dual.delta, weights.shape[1], config.ridge)
-        step_size = bounded_logit_step(
-            logits,
-            policy_logits(direction, idx),
-            1.0 / dual.eta,
-            config.epsilon,
-            method="logsumexp",
-        )
-        fraction = step_size * dual.eta
+        unit = 1.0 / dual.eta
+    advantage = policy_logits(direction, idx)
+    step_size = bounded_logit_step(logits, advantage, unit, config.epsilon, method="logsumexp")
+    if config.entropy_loss is not None:
+        step_size = entropy_bounded_logit_step(logits, advantage, step_size, config.entropy_loss)
+    fraction = step_size if config.actor == "wml" else step_size * dual.eta
     return weights + step_size * direction, fraction
+
+
+def entropy_bounded_logit_step(
+    logits: np.ndarray, advantage: np.ndarray, max_step: float, entropy_loss: float
+) -> float:
+    """The largest step β ≤ ``max_step`` whose mean entropy drops by at most ``entropy_loss``.
+
+    The policy with step β has logits + β · advantage at the sampled states; its mean entropy
+    must stay ≥ the current mean entropy − ``entropy_loss``. β = 0 is feasible and only feasible
+    steps are returned (:func:`reps.softmax.largest_feasible_step`, 50 bisection steps).
+
+    Args:
+        logits: (M, K) current logits at the sampled states.
+        advantage: (M, K) the step's direction in logits.
+        max_step: the largest step allowed (e.g. the KL-bounded step).
+        entropy_loss: the allowed drop (nats, ≥ 0).
+
+    Returns:
+        The step β.
+    """
+    floor = mean_entropy(log_softmax(logits, method="logsumexp")) - entropy_loss
+
+    def feasible(step: float) -> bool:
+        log_new = log_softmax(logits + step * advantage, method="logsumexp")
+        return mean_entropy(log_new) >= floor
+
+    return largest_feasible_step(feasible, max_step, 50)
 
 
 def reps_mountain_car(
