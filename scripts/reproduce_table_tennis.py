@@ -743,9 +743,9 @@ def main(argv: list[str] | None = None) -> int:
                                     "temperature": c["temperature"],
                                     "iterations": args.map_budget // m,
                                     "episodes_per_iteration": m,
-                                    "epsilon": eps,
                                     "seed": seed,
                                     **VARIANTS[variant](args),
+                                    "epsilon": eps,  # the cell's ε, whatever the variant's
                                 }
                                 key = f"map_{la}_{variant}_{_safe(spec)}_e{eps:g}_m{m}_s{seed}"
                                 jobs.append(
