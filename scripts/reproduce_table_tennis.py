@@ -50,6 +50,7 @@ import argparse  # noqa: E402
 import functools  # noqa: E402
 import itertools  # noqa: E402
 import json  # noqa: E402
+import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable, Iterable  # noqa: E402
@@ -76,6 +77,7 @@ from tabletennis.cli.scripting import (  # noqa: E402
 from tabletennis.io.plots import curve_panels, heat_maps  # noqa: E402
 from tabletennis.learning.training import TrainingConfig, train  # noqa: E402
 from tabletennis.physics.outcomes import Outcome  # noqa: E402
+from tabletennis.physics.profiles import DEFAULT_PROFILE  # noqa: E402
 from tabletennis.policy.features import StimulusFeatures  # noqa: E402
 from tabletennis.policy.gating import (  # noqa: E402
     DEFAULT_TEMPERATURE,
@@ -758,6 +760,9 @@ def main(argv: list[str] | None = None) -> int:
                                 )
 
     extra = {
+        "command": " ".join(["python scripts/reproduce_table_tennis.py", *(argv or sys.argv[1:])]),
+        "code_version": code_version(),
+        "physics": DEFAULT_PROFILE,
         "library": library.fingerprint,
         "library_file": str(library_file),
         "primitives": len(library),
@@ -786,6 +791,21 @@ def main(argv: list[str] | None = None) -> int:
     )
     print_summary(doc)
     return 0
+
+
+def code_version() -> str:
+    """The commit of the code that runs (``git describe``), or 'unknown' outside a checkout."""
+    try:
+        done = subprocess.run(
+            ["git", "describe", "--always", "--dirty"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+    except OSError:
+        return "unknown"
+    return done.stdout.strip() or "unknown"
 
 
 def _safe(spec: str) -> str:
