@@ -2,6 +2,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from tabletennis import cli
 
 #: Modules that a start-up or ``--help`` must not load: each costs seconds on a busy machine.
@@ -109,3 +111,15 @@ def test_an_internal_error_is_not_disguised_as_bad_input(monkeypatch, capsys):
     assert "Traceback (most recent call last)" in err
     assert "ValueError: operands could not be broadcast" in err
     assert "internal error" in err.splitlines()[-1]
+
+
+def test_bare_command_prints_the_commands_and_version_prints_the_version(capsys):
+    assert cli.main([]) == 2
+    err = capsys.readouterr().err
+    assert "usage: tabletennis" in err and "evaluate" in err and "COMMAND --help" in err
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(["--version"])
+    assert exit_info.value.code == 0
+    from tabletennis import __version__
+
+    assert capsys.readouterr().out.strip() == f"tabletennis {__version__}"

@@ -19,6 +19,7 @@ import sys
 import traceback
 from collections.abc import Sequence
 
+from tabletennis import __version__
 from tabletennis.base.errors import WARNINGS_LOGGER, StdoutError, UsageError
 from tabletennis.cli import evaluate, library, oracle, record, render, replay, train
 from tabletennis.cli.common import non_negative_int
@@ -42,7 +43,10 @@ def build_parser() -> argparse.ArgumentParser:
         prog="tabletennis",
         description="Robot table tennis in MuJoCo: primitives, a gating network and REPS.",
     )
-    subparsers = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    subparsers = parser.add_subparsers(
+        dest="command", required=True, parser_class=_Parser, metavar="COMMAND"
+    )
     for module in COMMANDS:
         sub = subparsers.add_parser(module.NAME, help=module.HELP, description=module.HELP)
         sub.add_argument("--seed", type=non_negative_int, default=0, help="random seed (default 0)")
@@ -132,7 +136,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the process exit code."""
     _show_warnings()
     parser = build_parser()
-    args = parser.parse_args(argv)
+    given = sys.argv[1:] if argv is None else list(argv)
+    if not given:  # a bare ``tabletennis``: the usage and the commands, as a usage error
+        parser.print_help(sys.stderr)
+        print("\nrun 'tabletennis COMMAND --help' for a command's options", file=sys.stderr)
+        return EXIT_USAGE
+    args = parser.parse_args(given)
     if sys.stdout is None:  # started with stdout closed (``>&-``): found before any work
         print(f"{parser.prog} {args.command}: error: standard output is closed", file=sys.stderr)
         return EXIT_USAGE
