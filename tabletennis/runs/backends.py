@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import multiprocessing
+import os
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
@@ -26,6 +27,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from tabletennis.base.processes import die_with_parent
 from tabletennis.physics.balls import BallStates
 from tabletennis.physics.outcomes import EpisodeOutcomes
 from tabletennis.physics.profiles import DEFAULT_PROFILE, get_profile
@@ -291,7 +293,10 @@ class ProcessBackend(PartsBackend):
         """The (lazily started) pool of worker processes."""
         if self._pool is None:
             self._pool = ProcessPoolExecutor(
-                self.workers, mp_context=multiprocessing.get_context("spawn")
+                self.workers,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=die_with_parent,
+                initargs=(os.getpid(),),
             )
         return self._pool
 
