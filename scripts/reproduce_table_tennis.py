@@ -760,7 +760,10 @@ def main(argv: list[str] | None = None) -> int:
                                 )
 
     extra = {
-        "command": " ".join(["python scripts/reproduce_table_tennis.py", *(argv or sys.argv[1:])]),
+        "command": " ".join(  # the run's command: what --report-only rebuilds from
+            ["python scripts/reproduce_table_tennis.py"]
+            + [a for a in (sys.argv[1:] if argv is None else argv) if a != "--report-only"]
+        ),
         "code_version": code_version(),
         "physics": DEFAULT_PROFILE,
         "library": library.fingerprint,
