@@ -104,8 +104,9 @@ def kl_divergence(p: np.ndarray, q: np.ndarray) -> float:
     Raises:
         ValueError: p or q not a distribution (NaN, negative, not summing to 1), shapes differ.
     """
-    p = check_distribution("p", p, atol=1e-6)
-    q = check_distribution("q", q, atol=1e-6)
+    check_distribution("p", p, atol=1e-6)  # checked only: the KL of the values given
+    check_distribution("q", q, atol=1e-6)
+    p, q = np.asarray(p, dtype=np.float64), np.asarray(q, dtype=np.float64)
     if p.shape != q.shape:
         raise ValueError(f"p {p.shape} and q {q.shape} differ")
     support = p > 0
@@ -380,7 +381,8 @@ def _check_dual_inputs(
     """The inputs of :func:`solve_dual` checked: (base, q, ε, λ); ValueError naming the fault."""
     epsilon = check_epsilon(epsilon)
     base = check_finite_array("base", base, 1)
-    q = check_distribution("q", q, atol=1e-6)
+    check_distribution("q", q, atol=1e-6)  # checked only: q's own values are the solver's
+    q = np.asarray(q, dtype=np.float64)
     ridge = check_positive("ridge", ridge, allow_zero=True)
     if q.shape != base.shape or differences.shape[0] != base.shape[0]:
         raise ValueError(
