@@ -174,6 +174,11 @@ TABLES: dict[str, tuple[str, str | tuple[str, ...], Callable[[dict], str]]] = {
         "learners_study_results.json",
         lambda d: learners_table(d, "default"),
     ),
+    "learners-rally-long": (
+        "README.md",
+        "learners_long_results.json",
+        lambda d: learners_table(d, "rally"),
+    ),
     "small-batches": (
         "README.md",
         ("small_batches_results.json", "convergence_map_rally_results.json"),
