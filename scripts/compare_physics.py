@@ -1,4 +1,4 @@
-"""Our physics profiles against the published system-identified ball and table (issue 19).
+"""Our physics profiles against the published system-identified ball and table.
 
 For a fixed set of real rally states (``tabletennis/data/rallies-even.json``, seed ``--seed``)
 flying towards the robot, each profile's ball-only scene and the identified reference model

@@ -5,8 +5,8 @@ uniform start states, a step limit per episode) and the same experience: ``--upd
 ``--steps-per-update`` environment steps. REPS updates its policy once per block; SARSA learns
 online within each block (its natural regime). Runs are spread over the cores.
 
-Writes DIR/results.json ({method: {"curve": [mean steps to goal per episode], ...}}, see
-DESIGN.md §6) and DIR/mountain_car.png (steps to goal against episodes and against steps).
+Writes DIR/results.json ({method: {"curve": [mean steps to goal per episode], ...}}) and
+DIR/mountain_car.png (steps to goal against episodes and against steps).
 
     python scripts/reproduce_mountain_car.py --runs 10 --out runs/mountain_car
 """
@@ -249,7 +249,7 @@ def main() -> None:
         "workers": args.workers,
         "methods": {m: summarise(raw[m], bin_edges) for m in args.methods},
     }
-    # DESIGN.md §6: {method: {"curve": [...]}} at the top level, plus the run's metadata.
+    # {method: {"curve": [...]}} at the top level, plus the run's metadata.
     out = {**results["methods"], "meta": {k: v for k, v in results.items() if k != "methods"}}
     (args.out / "results.json").write_text(strict_json(out, indent=1) + "\n")
     (args.out / "runs.json").write_text(strict_json(raw) + "\n")

@@ -1,5 +1,5 @@
 #!/bin/bash
-# The real-ball results of docs/real-balls.md and the README (issue 15), as two queues run side by
+# The real-ball results of docs/real-balls.md and the README, as two queues run side by
 # side (each job uses the cores it is given; two queues keep both cores busy on a 2-core machine).
 # REPS runs at epsilon = 1.0: 20 iterations from the uniform gating over 47 primitives (0.899 on
 # rally against 0.884 at the default 0.5, seed 1; docs/real-balls.md):

@@ -89,7 +89,7 @@ def test_outgoing_velocity_lands_on_target_with_drag():
     assert np.abs(ps[:, -1] - tgt).max() < 5e-3
     assert np.all(on_opponent_half(tgt))
     np.testing.assert_allclose(tgt[:, 2], LANDING_Z)
-    # without drag correction the same ball lands short (DESIGN.md: ~36 cm)
+    # without drag correction the same ball lands short (about 36 cm)
     v0 = (tgt - p) / 0.55 - 0.5 * np.array([0, 0, -9.81]) * 0.55
     short, _ = fly(p, v0, 0.55, AIM_FLIGHT)
     assert np.all(short[:, -1, 0] > tgt[:, 0] + 0.1)

@@ -182,7 +182,7 @@ def _library_files(root: Path) -> None:
 
 
 def _hand_edited_files(root: Path) -> None:
-    """Hand-edited policy, ball, library and checkpoint files (issue 18, cause 5)."""
+    """Hand-edited policy, ball, library and checkpoint files."""
     from tabletennis.primitives.library import DEFAULT_LIBRARY_PATH
 
     doc = json.loads((root / "policy.json").read_text())
@@ -452,7 +452,7 @@ CASES = [
      r"--png a_file/x\.png: a_file is not a folder"),
     ("replay-foreign-rerun-file", ["replay", "foreign.rrd", "--summary"],
      r"not a table-tennis recording"),
-    # issue 18: hand-edited files (the field at fault named), bounded nesting, finite values
+    # hand-edited files (the field at fault named), bounded nesting, finite values
     ("policy-features-null", ["evaluate", "--policy", "pol_features_null.json", *_EVAL],
      r"pol_features_null\.json is malformed: field 'features' must be an object"),
     ("policy-features-list", ["evaluate", "--policy", "pol_features_list.json", *_EVAL],
@@ -492,12 +492,12 @@ CASES = [
     ("resume-iteration-text", ["train", "--resume", "--out", "ckpt_iteration_text"],
      r"field 'iteration' must be an integer"),
     ("resume-deeply-nested", ["train", "--resume", "--out", "ckpt_deep"], r"nested too deeply"),
-    # issue 18: --resume of a folder with no run
+    # --resume of a folder with no run
     ("resume-no-such-folder", ["train", "--resume", "--out", "no_such_run_dir"],
      r"cannot resume no_such_run_dir: no such folder"),
     ("resume-not-a-run", ["train", "--resume", "--out", "not_a_run"],
      r"cannot resume not_a_run: it holds no training run"),
-    # issue 18: outputs that cannot be written, found before the work
+    # outputs that cannot be written, found before the work
     ("train-out-empty", ["train", "--out", "", *_TRAIN], r"--out: expected a path"),
     ("record-out-empty", ["record", "--out", ""], r"--out: expected a path"),
     ("render-out-empty", ["render", "--out", ""], r"--out: expected a path"),
@@ -517,7 +517,7 @@ CASES = [
      r"cannot write --out loop/x\.rrd: Too many levels of symbolic links"),
     ("train-out-symlink-loop", ["train", "--out", "loop/run", *_TRAIN], r"loop"),
     ("record-out-device", ["record", "--out", "/dev/null"], r"/dev/null is not a regular file"),
-    # issue 18: sizes bounded before allocating, the limit in the message
+    # sizes bounded before allocating, the limit in the message
     ("record-episodes-huge", ["record", "--episodes", "10000000000", "--out", "r10.rrd"],
      r"--episodes 10000000000 needs about .* GB of memory"),
     ("render-huge", ["render", "--width", "100000", "--height", "100000", "--out", "h.png"],
@@ -528,7 +528,7 @@ CASES = [
      r"--time: expected a number > 0 and at most 10"),
     ("evaluate-threads-huge", ["evaluate", "--threads", "1000", "--episodes", "2"],
      r"--threads: expected a positive integer of at most 128"),
-    # issue 18: options without effect in a combination
+    # options without effect in a combination
     ("temperature-with-policy", ["evaluate", "--policy", "policy.json", "--temperature", "0.1",
                                  *_EVAL], r"--temperature has no effect"),
     ("with-success-alone", ["record", "--with-success", "--out", "r11.rrd"],

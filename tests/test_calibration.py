@@ -1,4 +1,4 @@
-"""Calibration of contacts and air, each measured in simulation (DESIGN.md §2).
+"""Calibration of contacts and air, each measured in simulation.
 
 A stiff contact lasts ~3 steps at this timestep, so restitution scatters by a few percent with
 where the impact falls within a step; the tests measure over many impact phases and speeds.

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -23,8 +23,6 @@ from tabletennis.physics.constants import (
 )
 from tabletennis.physics.outcomes import SensorLayout
 from tabletennis.stimulus import launcher, prediction, rally
-
-SHARED = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "ball-states"
 
 
 def check_serves(balls: BallStates) -> None:
@@ -189,12 +187,13 @@ def test_load_ball_states_missing_file(tmp_path):
         rally.load_ball_states(tmp_path / "missing.json")
 
 
-def test_packaged_rally_data_is_the_shared_data_set():
-    if not SHARED.exists():
-        pytest.skip("shared/ data not present")
-    assert (SHARED / "rallies-even.json").read_bytes() == rally.RALLY_DATA.read_bytes()
+def test_packaged_rally_data_is_the_unmodified_data_set():
     readme = (rally.RALLY_DATA.parent / "README.md").read_text()
     assert "CC-BY 4.0" in readme and "Google LLC" in readme
+    digest = hashlib.sha256(rally.RALLY_DATA.read_bytes()).hexdigest()
+    assert f"`{digest}`" in readme  # the checksum its README states
+    records = json.loads(rally.RALLY_DATA.read_text())
+    assert len(records) == 6544 and all(int(r["id"]) % 2 == 0 for r in records)
 
 
 def test_rally_filter_keeps_the_balls_that_arrive(tmp_path, monkeypatch):

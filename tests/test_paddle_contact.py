@@ -22,7 +22,7 @@ from tabletennis.stimulus.launcher import launch
 
 def test_the_fit_predicts_unseen_contacts():
     response = paddle_response()
-    assert 0.7 < response.restitution[0] < 0.9  # rubber: about 0.8 (DESIGN.md §2)
+    assert 0.7 < response.restitution[0] < 0.9  # rubber: about 0.8
     assert 0.3 < response.kept < 0.9  # friction takes part of the velocity along the blade
     assert response.spin_to_velocity < 0  # topspin is thrown back along the blade
     unseen = measure_paddle_contact(count=120, seed=11)

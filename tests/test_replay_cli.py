@@ -162,7 +162,7 @@ def test_display_detection():
 
 
 def test_display_reachability():
-    """A display counts only where something accepts a connection (issue 18)."""
+    """A display counts only where something accepts a connection."""
     import socket
 
     assert not viewer.display_reachable({"DISPLAY": ":97"})  # no X server

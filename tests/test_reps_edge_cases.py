@@ -1,4 +1,4 @@
-"""REPS edge cases (issue 18, list 8): offsets, degenerate and huge features, bad arguments."""
+"""REPS edge cases: offsets, degenerate and huge features, bad arguments."""
 
 from __future__ import annotations
 

@@ -179,7 +179,8 @@ def add_ball_source_arguments(parser: argparse.ArgumentParser) -> None:
         "--balls",
         type=Path,
         metavar="FILE.json",
-        help="ball states in the format and frame of shared/data/ball-states, used in file order",
+        help="ball states in the format and frame of the packaged rally balls "
+        "(tabletennis/data/README.md), used in file order",
     )
 
 

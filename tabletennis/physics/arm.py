@@ -41,7 +41,7 @@ JOINT_LIMITS = np.array(
 )
 JOINT_LIMITS.setflags(write=False)
 
-#: Joint velocity limits (rad/s): a WAM-like arm; shoulder and elbow (5 rad/s, DESIGN.md §2)
+#: Joint velocity limits (rad/s): a WAM-like arm; shoulder and elbow (5 rad/s)
 #: slower than the light wrist (10 rad/s).
 VELOCITY_LIMITS = np.array([5.0, 5.0, 5.0, 5.0, 10.0, 10.0, 10.0])
 VELOCITY_LIMITS.setflags(write=False)

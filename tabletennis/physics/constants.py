@@ -5,7 +5,7 @@ robot at the +x end, the opponent (and the launcher) at the -x end. Units: SI.
 The MJCF files in ``assets/tabletennis`` use the same numbers; a test checks that they agree.
 """
 
-TIMESTEP = 0.001  # s, physics step (stiff ball contacts need it; see DESIGN.md §2)
+TIMESTEP = 0.001  # s, physics step (stiff ball contacts need it; tests/test_calibration.py)
 
 TABLE_LENGTH = 2.74  # m, along x
 TABLE_WIDTH = 1.525  # m, along y
@@ -22,7 +22,7 @@ AIR_VISCOSITY = 1.8e-5  # Pa s (options.xml)
 
 HITTING_PLANE_X = 1.55  # m, the virtual hitting plane x = const where strokes meet the ball
 
-# The hitting region on the hitting plane that launcher presets aim at (DESIGN.md §4).
+# The hitting region on the hitting plane that launcher presets aim at.
 HITTING_REGION_Y = (-0.7, 0.7)  # m
 HITTING_REGION_Z = (0.85, 1.3)  # m
 

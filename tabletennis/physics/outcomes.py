@@ -1,6 +1,6 @@
 """Outcome labels of table-tennis episodes from contact sensors, vectorised over a batch.
 
-An episode is labelled from the ordered sequence of the ball's contacts (DESIGN.md §3), read
+An episode is labelled from the ordered sequence of the ball's contacts (docs/outcomes.md), read
 from the contact sensors of the scene at every physics step (``found`` counts, row ``t`` of
 sensordata is the state at time ``t * timestep``):
 

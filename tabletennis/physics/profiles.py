@@ -8,8 +8,8 @@ arm, the options) is the scene's calibrated MJCF, whatever the profile.
 
 Profiles:
 
-- ``ittf``: today's calibration to the rule book and the literature (DESIGN.md §2;
-  ``tests/test_calibration.py``): drag coefficient 0.456, net lift coefficient 0.25 at spin
+- ``ittf``: the calibration to the rule book and the literature
+  (``tests/test_calibration.py``): drag coefficient 0.456, net lift coefficient 0.25 at spin
   ratio 0.5, spin decay; a ball dropped from 0.305 m rises about 0.24 m ("about 23 cm").
   These are also the values written in ``assets/tabletennis/ball.xml`` and
   ``ball_table_contacts.xml`` (a test checks that they agree), so the files compile on their own.
@@ -142,13 +142,13 @@ _ATTRIBUTION = (
 PROFILES: dict[str, PhysicsProfile] = {
     "ittf": PhysicsProfile(
         name="ittf",
-        description="calibrated to the ITTF rule book and the literature (DESIGN.md §2)",
+        description="calibrated to the ITTF rule book and the literature (test_calibration.py)",
         fluidcoef=(0.228, 0.25, 1.5, 1.0, 0.7),
         table_solref=(-1e6, -55.0),
         table_solimp=(0.9, 0.95, 0.001, 0.5, 2.0),
         table_friction=(0.15, 0.15, 0.005, 0.0001, 0.0001),
         table_solreffriction=(-1e6, -1000.0),
-        source="tests/test_calibration.py, DESIGN.md §2",
+        source="tests/test_calibration.py",
         full_aiming=False,
     ),
     "sysid": PhysicsProfile(

@@ -4,7 +4,7 @@ The gating selects, for each incoming ball s, one primitive i of the library. ``
 holds W (K primitives × D features), the feature map (``tabletennis.policy.features``) and the
 fingerprint of the library it belongs to; it saves to and loads from a versioned JSON file.
 
-The update (DESIGN.md §4) is contextual episodic REPS: ``reps.contextual.contextual_reps`` gives
+The update is contextual episodic REPS: ``reps.contextual.contextual_reps`` gives
 sample weights p_n ∝ q_n exp((R_n − V(s_n))/η) under KL(p ‖ q) ≤ ε, and a weighted multinomial
 logistic regression (warm-started at the old W, L2 towards it) fits the new W. A weighted fit
 from a few hundred samples for K·D parameters can move the gating much further than ε (the

@@ -5,7 +5,7 @@ and a flight time, the outgoing velocity ``v_out`` is the ballistic solution wit
 drag (``a = g - k |v| v``), found by shooting on a vectorised RK4 flight model. With a paddle of
 normal restitution ``e`` and no tangential effect, the tangential velocity is unchanged, so the
 paddle normal is ``n ∝ v_out - v_in`` and the paddle's speed along ``n`` is
-``(v_out·n + e v_in·n) / (1 + e)`` (DESIGN.md §4). Everything is vectorised over a batch.
+``(v_out·n + e v_in·n) / (1 + e)``. Everything is vectorised over a batch.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from tabletennis.physics.constants import (
 from tabletennis.physics.flight import AimingModel, fly, outgoing_velocity
 from tabletennis.physics.profiles import LEGACY_AIMING
 
-RESTITUTION = 0.8  # ball-paddle normal restitution (DESIGN.md §2)
+RESTITUTION = 0.8  # ball-paddle normal restitution
 LANDING_Z = TABLE_HEIGHT + BALL_RADIUS  # ball centre height when it touches the table
 DEFAULT_TARGET_X = -0.75  # m, landing depth on the opponent's half (its middle is -0.685)
 DEFAULT_FLIGHT_TIME = 0.55  # s, from the hit to the landing

@@ -1,6 +1,7 @@
 """Real incoming balls: ball-state files, and the shipped rally balls that reach the robot.
 
-``load_ball_states`` reads files in the format and frame of ``shared/data/ball-states``;
+``load_ball_states`` reads files in the format and frame of the shipped rally balls
+(``tabletennis/data/README.md``);
 ``rally_pool`` keeps the balls of such a file that bounce on the robot's half and reach the
 hitting plane in time (the ``rally`` launcher preset draws from it). The shipped file
 ``tabletennis/data/rallies-even.json`` holds ball states measured just after real human and robot
@@ -51,7 +52,7 @@ def resolve_source(source: str) -> Path:
 
 
 def load_ball_states(path: str | os.PathLike) -> BallStates:
-    """Read ball states in the format and frame of ``shared/data/ball-states``.
+    """Read ball states in the format and frame of the shipped rally balls (``data/README.md``).
 
     The file is a JSON list of objects with ``pos_x|y|z`` (m), ``vel_x|y|z`` (m/s) and
     ``w_vel_x|y|z`` (rad/s) in the data set's frame (origin at the table-top centre, x across,

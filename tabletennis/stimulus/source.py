@@ -33,8 +33,8 @@ class BallSource:
     Attributes:
         launcher: name of a ``tabletennis.stimulus.launcher.PRESETS`` entry (ignored with
             ``balls_file``).
-        balls_file: JSON file of ball states (format of ``shared/data/ball-states``); episodes
-            beyond its length wrap around to its start.
+        balls_file: JSON file of ball states (the format of the shipped rally balls);
+            episodes beyond its length wrap around to its start.
         physics: the physics profile under which the balls are accepted and predicted
             (``tabletennis.physics.profiles.PROFILES``).
     """

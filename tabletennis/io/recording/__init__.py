@@ -3,7 +3,7 @@
 The only package of the project that imports ``rerun``. A recording is one ``.rrd`` file that
 holds, per episode, the static scene (table, net), the arm's links and the paddle as posed
 bodies, the ball and its trail, the events (serve, bounces, hit, landing, outcome) as a text log,
-and the gating probabilities π(·|s) as a bar chart with the chosen primitive (DESIGN.md §8).
+and the gating probabilities π(·|s) as a bar chart with the chosen primitive.
 
 Modules:
 
