@@ -34,6 +34,7 @@ from tabletennis.base.limits import strict_json  # noqa: E402
 from tabletennis.cli.common import progress_bar  # noqa: E402
 from tabletennis.cli.scripting import (  # noqa: E402
     ScriptParser,
+    add_entropy_loss_argument,
     non_negative_float,
     non_negative_int,
     output_file,
@@ -180,14 +181,7 @@ def main() -> None:
     )
     parser.add_argument("--actor-prior", default="mixture", choices=["mixture", "current"])
     parser.add_argument("--actor-ridge", type=non_negative_float, default=1.0)
-    parser.add_argument(
-        "--entropy-loss",
-        type=non_negative_float,
-        default=None,
-        metavar="NATS",
-        help="REPS entropy bound: the largest drop of the policy's mean entropy per update "
-        "(default: none)",
-    )
+    add_entropy_loss_argument(parser)
     parser.add_argument(
         "--dual-iterations", type=positive_int, default=300, help="REPS critic's cap"
     )

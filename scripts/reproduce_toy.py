@@ -37,6 +37,7 @@ from reps.policy_iteration import REPSLearner  # noqa: E402
 from tabletennis.base.limits import strict_json  # noqa: E402
 from tabletennis.cli.scripting import (  # noqa: E402
     ScriptParser,
+    add_entropy_loss_argument,
     json_file,
     non_negative_float,
     non_negative_int,
@@ -217,14 +218,7 @@ def main(argv: list[str] | None = None) -> int:
         default=1.0,
         help="spread of the random initial policies: logits N(0, s^2) (default 1; 0 = uniform)",
     )
-    parser.add_argument(
-        "--entropy-loss",
-        type=non_negative_float,
-        default=None,
-        metavar="NATS",
-        help="REPS entropy bound: the largest drop of the policy's mean entropy per update "
-        "(default: none)",
-    )
+    add_entropy_loss_argument(parser)
     parser.add_argument("--seed", type=non_negative_int, default=0)
     parser.add_argument("--workers", type=workers, default=os.cpu_count() or 1)
     parser.add_argument("--tuned", type=json_file, default=TUNED_PATH, help="tuning record (JSON)")

@@ -104,6 +104,18 @@ def json_file(text: str) -> Path:
     return path
 
 
+def add_entropy_loss_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--entropy-loss NATS``: the entropy bound of REPS policy iteration (default none)."""
+    parser.add_argument(
+        "--entropy-loss",
+        type=non_negative_float,
+        default=None,
+        metavar="NATS",
+        help="REPS entropy bound: the largest drop of the policy's mean entropy per update "
+        "(default: none)",
+    )
+
+
 def run_script(main: Callable[..., int | None], argv: Sequence[str] | None = None) -> int:
     """Run a script's ``main`` (with ``argv`` if given); bad input is one line and exit 2.
 
